@@ -1,0 +1,99 @@
+"""Model parameters: the paper's Table 2 and MODEL.md section 3, as named, versioned sets.
+
+A parameter set is a JSON file in ``solver/parameter_sets/`` (``wang2022`` is the paper's
+calibrated column and the default, ``wu2017`` the Wu et al. (2017) column). Values are stored in
+the units their field names state; ``si()`` accessors convert where the solver needs SI.
+Calibration (MODEL.md section 5) writes new files of the same shape.
+"""
+
+from __future__ import annotations
+
+import json
+from functools import lru_cache
+from pathlib import Path
+
+from pydantic import BaseModel, ConfigDict, Field
+
+PARAMETER_SET_DIR = Path(__file__).with_name("parameter_sets")
+
+
+class Parameters(BaseModel):
+    """Every physical parameter of the model. Field names carry their units."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    # Soft tissue, Mooney-Rivlin in the Abaqus form of Eq. (1); D1 in 1/MPa (MODEL.md 2).
+    hand_tissue_c10_kpa: float = Field(gt=0)
+    hand_tissue_c01_kpa: float = Field(ge=0)
+    hand_tissue_d1_per_mpa: float = Field(gt=0)
+    hand_tissue_density_kg_m3: float = Field(gt=0)
+    arm_tissue_c10_kpa: float = Field(gt=0)
+    arm_tissue_c01_kpa: float = Field(ge=0)
+    arm_tissue_d1_per_mpa: float = Field(gt=0)
+    arm_tissue_density_kg_m3: float = Field(gt=0)
+    # Skin: linear elastic membrane on the outer surface (Table 2).
+    skin_e_mpa: float = Field(gt=0)
+    skin_nu: float = Field(ge=0, lt=0.5)
+    skin_density_kg_m3: float = Field(gt=0)
+    skin_thickness_mm: float = Field(gt=0, le=5)
+    # Bones: rigid bodies with mass and inertia at this density (Table 2).
+    bone_density_kg_m3: float = Field(gt=0)
+    # Joints (MODEL.md 3, Table 2): rotational stiffness N m/rad and damping N m s/rad.
+    finger_joint_stiffness_n_m_per_rad: float = Field(gt=0)
+    finger_joint_damping_n_m_s_per_rad: float = Field(ge=0)
+    wrist_joint_stiffness_n_m_per_rad: float = Field(gt=0)
+    wrist_joint_damping_n_m_s_per_rad: float = Field(ge=0)
+    elbow_joint_stiffness_n_m_per_rad: float = Field(gt=0)
+    elbow_joint_damping_n_m_s_per_rad: float = Field(ge=0)
+    shoulder_joint_stiffness_n_m_per_rad: float = Field(gt=0)
+    shoulder_joint_damping_n_m_s_per_rad: float = Field(ge=0)
+    thumb_joint_stiffness_n_m_per_rad: float = Field(gt=0)
+    thumb_joint_damping_n_m_s_per_rad: float = Field(ge=0)
+    shoulder_ground_stiffness_n_per_m: float = Field(gt=0)
+    # Grip (MODEL.md 4.1): DIP : PIP : MCP moment ratio, Coulomb friction.
+    moment_ratio_dip: float = Field(gt=0)
+    moment_ratio_pip: float = Field(gt=0)
+    moment_ratio_mcp: float = Field(gt=0)
+    friction_coefficient: float = Field(ge=0, le=2)
+    # Rayleigh damping alpha M + beta K per tissue (MODEL.md 2; calibration parameters).
+    hand_tissue_rayleigh_alpha_per_s: float = Field(ge=0)
+    hand_tissue_rayleigh_beta_s: float = Field(ge=0)
+    arm_tissue_rayleigh_alpha_per_s: float = Field(ge=0)
+    arm_tissue_rayleigh_beta_s: float = Field(ge=0)
+    skin_rayleigh_alpha_per_s: float = Field(ge=0)
+    skin_rayleigh_beta_s: float = Field(ge=0)
+
+
+class ParameterSet(BaseModel):
+    """A named, versioned parameter set with a record of where its values come from."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    name: str
+    version: str
+    description: str
+    sources: dict[str, str] = Field(default_factory=dict)
+    parameters: Parameters
+
+
+def available_sets() -> list[str]:
+    """Names of the parameter sets shipped with the solver."""
+    return sorted(p.stem for p in PARAMETER_SET_DIR.glob("*.json"))
+
+
+@lru_cache(maxsize=None)
+def load_set(name: str) -> ParameterSet:
+    """Load a shipped parameter set by name; KeyError if there is none of that name."""
+    path = PARAMETER_SET_DIR / f"{name}.json"
+    if not path.is_file():
+        raise KeyError(f"unknown parameter set {name!r}; available: {available_sets()}")
+    return ParameterSet.model_validate(json.loads(path.read_text()))
+
+
+def resolve(name: str, overrides: dict[str, float]) -> Parameters:
+    """The parameters of set ``name`` with ``overrides`` applied and re-validated."""
+    base = load_set(name).parameters.model_dump()
+    unknown = set(overrides) - set(base)
+    if unknown:
+        raise KeyError(f"unknown parameter(s) {sorted(unknown)}")
+    return Parameters.model_validate({**base, **overrides})

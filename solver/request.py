@@ -1,0 +1,153 @@
+"""The simulation request: one pydantic model shared by the API, the worker and the solver.
+
+Every field has a documented default, so the smallest request is
+``{"grip_force_n": 30, "mesh": {"resolution": "coarse"}, "analyses": ["grip"]}``. Public fields
+carry their units in their names; the solver converts to SI. Floats must be finite: NaN or
+infinity is rejected here, so it can never reach the solver or the store.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+from solver import parameters
+
+FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
+
+OUTPUT_POINTS = ("shoulder", "upper_arm", "forearm", "wrist", "hand_dorsum",
+                 "finger_proximal", "finger_middle", "finger_distal")
+"""The eight output points of MODEL.md 4.2 (Fig. 2 of the paper)."""
+
+MAX_FREQUENCIES = 2000
+"""Upper bound on the number of frequencies one request may ask for."""
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+
+class Handle(_Strict):
+    """Cylindrical handle, both ends fixed (rigid analytic cylinder, MODEL.md 1)."""
+
+    diameter_mm: float = Field(40.0, ge=25.0, le=60.0, description="Handle diameter (ISO 10819: 40 mm)")
+    length_mm: float = Field(150.0, ge=100.0, le=300.0, description="Handle length (ISO 10819: 150 mm)")
+
+
+class HandSize(_Strict):
+    """Hand anthropometry; defaults are the ANSUR II (2012) adult male means (MODEL.md appendix)."""
+
+    hand_length_mm: float = Field(193.3, ge=160.0, le=225.0)
+    hand_breadth_mm: float = Field(88.3, ge=70.0, le=105.0)
+
+
+class Posture(_Strict):
+    """Arm posture. ``iso10819``: elbow 90 deg, forearm perpendicular to the handle, wrist
+    neutral, upper arm hanging. The finger joint angles follow from wrapping the handle."""
+
+    preset: Literal["iso10819"] = "iso10819"
+    elbow_flexion_deg: float = Field(90.0, ge=60.0, le=120.0)
+    wrist_flexion_deg: float = Field(0.0, ge=-30.0, le=30.0, description="+ = palmar flexion")
+    wrist_deviation_deg: float = Field(0.0, ge=-20.0, le=20.0, description="+ = ulnar deviation")
+    shoulder_abduction_deg: float = Field(0.0, ge=0.0, le=45.0)
+
+
+class Materials(_Strict):
+    """A named parameter set (Table 2) with per-parameter overrides in the set's own units."""
+
+    parameter_set: str = Field("wang2022", description="Name of a shipped parameter set")
+    overrides: dict[str, FiniteFloat] = Field(default_factory=dict)
+
+    @field_validator("parameter_set")
+    @classmethod
+    def _known_set(cls, name: str) -> str:
+        if name not in parameters.available_sets():
+            raise ValueError(f"unknown parameter set {name!r}; available: {parameters.available_sets()}")
+        return name
+
+    @model_validator(mode="after")
+    def _valid_overrides(self) -> "Materials":
+        try:
+            parameters.resolve(self.parameter_set, self.overrides)
+        except KeyError as exc:
+            raise ValueError(str(exc.args[0])) from None
+        return self
+
+
+class MeshSpec(_Strict):
+    resolution: Literal["coarse", "default", "fine"] = "default"
+
+
+class EulerAnglesDeg(_Strict):
+    """Sensor orientation, Eq. (4): R = Rx(alpha) Ry(beta) Rz(gamma), degrees."""
+
+    alpha: float = Field(0.0, ge=-180.0, le=180.0)
+    beta: float = Field(0.0, ge=-180.0, le=180.0)
+    gamma: float = Field(0.0, ge=-180.0, le=180.0)
+
+
+class MeasuredSpectrum(_Strict):
+    """Handle acceleration spectrum as measured by a tri-axial sensor, in sensor axes."""
+
+    frequencies_hz: list[FiniteFloat] = Field(min_length=1, max_length=MAX_FREQUENCIES)
+    x_m_s2: list[FiniteFloat]
+    y_m_s2: list[FiniteFloat]
+    z_m_s2: list[FiniteFloat]
+    sensor_euler_deg: EulerAnglesDeg = Field(default_factory=EulerAnglesDeg)
+
+    @model_validator(mode="after")
+    def _consistent(self) -> "MeasuredSpectrum":
+        n = len(self.frequencies_hz)
+        for axis in ("x_m_s2", "y_m_s2", "z_m_s2"):
+            if len(getattr(self, axis)) != n:
+                raise ValueError(f"{axis} has {len(getattr(self, axis))} values, frequencies_hz has {n}")
+        f = self.frequencies_hz
+        if any(b <= a for a, b in zip(f, f[1:])) or f[0] <= 0 or f[-1] > 1000:
+            raise ValueError("frequencies_hz must be strictly increasing, in (0, 1000] Hz")
+        return self
+
+
+class Harmonic(_Strict):
+    """Steady-state harmonic step about the gripped state (MODEL.md 4.2)."""
+
+    acceleration_m_s2: float = Field(16.0, gt=0.0, le=500.0, description="Base acceleration per axis")
+    frequencies_hz: list[FiniteFloat] | None = Field(
+        None, min_length=1, max_length=MAX_FREQUENCIES,
+        description="Default: 1 to 500 Hz in 1 Hz steps")
+    method: Literal["reduced", "direct"] = "reduced"
+    measured_spectrum: MeasuredSpectrum | None = None
+    output_points: list[str] = Field(default_factory=lambda: list(OUTPUT_POINTS))
+
+    @field_validator("frequencies_hz")
+    @classmethod
+    def _frequency_bounds(cls, f: list[float] | None) -> list[float] | None:
+        if f is not None and (any(b <= a for a, b in zip(f, f[1:])) or f[0] < 0.5 or f[-1] > 1000):
+            raise ValueError("frequencies_hz must be strictly increasing, within [0.5, 1000] Hz")
+        return f
+
+    def frequency_grid_hz(self) -> list[float]:
+        return self.frequencies_hz if self.frequencies_hz is not None else [float(f) for f in range(1, 501)]
+
+
+class SimulationRequest(_Strict):
+    """Everything that defines one simulation."""
+
+    grip_force_n: float = Field(gt=0.0, le=200.0, description="Requested total finger grip force")
+    handle: Handle = Field(default_factory=Handle)
+    hand: HandSize = Field(default_factory=HandSize)
+    posture: Posture = Field(default_factory=Posture)
+    materials: Materials = Field(default_factory=Materials)
+    mesh: MeshSpec = Field(default_factory=MeshSpec)
+    analyses: list[Literal["grip", "harmonic"]] = Field(default_factory=lambda: ["grip"], min_length=1)
+    harmonic: Harmonic = Field(default_factory=Harmonic)
+
+    @field_validator("analyses")
+    @classmethod
+    def _grip_first(cls, analyses: list[str]) -> list[str]:
+        if "harmonic" in analyses and "grip" not in analyses:
+            raise ValueError("'harmonic' is linearised about the gripped state and needs 'grip'")
+        return sorted(set(analyses), key=["grip", "harmonic"].index)
+
+    def parameters(self) -> parameters.Parameters:
+        return parameters.resolve(self.materials.parameter_set, self.materials.overrides)
