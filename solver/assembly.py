@@ -1,0 +1,345 @@
+"""Vectorised total-Lagrangian assembly: tetra10 soft tissue and triangle6 skin membrane.
+
+Both assemblers share one kernel. At each quadrature point of each element, with reference
+gradients G_aL = dN_a/dX_L (d = 3 for the solid, d = 2 in-plane for the membrane) and the
+(3 x d) deformation gradient F = F_ref + sum_a u_a G_a:
+  internal force  f_ai = int F_iJ S_JL G_aL dV,
+  tangent         K_aibk = int G_aL (F_iJ CC_JLMN F_kM + delta_ik S_LN) G_bN dV
+(material + geometric part; Bathe, *Finite Element Procedures*, 6.2.3; Bonet & Wood 2008,
+ch. 9). Dofs are node-major, ``3 * node + component``.
+
+Vectorisation: G_qaL = dN_a/dxi_alpha (q) J^-1_alpha L (q, e), and dN/dxi is the same for
+every element, so after pulling D back to the reference cell (H_alpha i beta k =
+J^-1_alpha L D_iLkN J^-1_beta N per (q, e)) the element matrices of all elements are one BLAS
+product Phi @ H with the constant Phi_(ab),(q alpha beta) = dN_a/dxi_alpha dN_b/dxi_beta over
+the node pairs a <= b (likewise for forces and mass). Element arrays are laid out
+(pair, e, i, k) so no transposes are needed. The sparse pattern, the map from element
+entries to CSR data and the transpose permutation (the matrix is assembled as A + A^T,
+exactly symmetric) are built once per mesh; each call refills values with one
+``np.bincount`` and one gather.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import NDArray
+
+from solver.elements import (solid_jacobians, surface_frames, tet10_shape, tet10_shape_gradients,
+                             tet_quadrature, tri6_shape, tri6_shape_gradients, tri_quadrature)
+from solver.errors import ConvergenceError, InvalidModelError
+from solver.materials import LinearElasticMembrane, MooneyRivlin
+
+STIFFNESS_DEGREE_TET = 2
+"""4-point rule (C3D10): exact for the linear stiffness of a straight-sided tetra10."""
+MASS_DEGREE_TET = 5
+"""14-point rule: the consistent mass N_a N_b is degree 4."""
+STIFFNESS_DEGREE_TRI = 2
+"""3-point rule (STRI65/CPS6)."""
+MASS_DEGREE_TRI = 4
+"""6-point rule for the consistent membrane mass."""
+
+
+class _SparsePattern:
+    """CSR pattern of a mesh's element matrices and the map from element entries to CSR data.
+
+    conn (m, k); ``parts`` are contiguous element slices (the material regions) with one
+    entry map each, so a part's element matrices are scattered without copying. A symmetric
+    element matrix is passed as its node-pair blocks for the pairs a <= b (``pairs``,
+    P = k (k + 1) / 2) laid out (P, m', 3, 3) = (pair, e, i, k'), with the diagonal blocks
+    halved (``pair_weight``); the global matrix is then A + A^T, exactly symmetric. Element
+    vectors are (k, m, 3) = (a, e, i). The pattern is built at node-block level (one unique
+    over the m k^2 node pairs), then expanded to dofs; ``transpose`` maps the CSR data of A
+    to the CSR data of A^T.
+    """
+
+    def __init__(self, conn: NDArray[np.int64], n_nodes: int, parts: Sequence[slice]) -> None:
+        m, k = conn.shape
+        self.n_dofs = 3 * n_nodes
+        self.pairs = np.array(np.triu_indices(k)).T                          # (P, 2)
+        self.pair_weight = np.where(self.pairs[:, 0] == self.pairs[:, 1], 0.5, 1.0)
+        keys = conn.T[:, None, :] * n_nodes + conn.T[None, :, :]              # (a, b, e)
+        block_keys, block_of = np.unique(keys.ravel(), return_inverse=True)
+        block_of = block_of.reshape(k, k, m)[self.pairs[:, 0], self.pairs[:, 1]][..., None, None]
+        block_row, block_col = block_keys // n_nodes, block_keys % n_nodes
+        count = np.bincount(block_row, minlength=n_nodes)
+        block_ptr = np.concatenate([[0], np.cumsum(count)])
+        # Dof row 3A+i holds 3*count[A] entries, from 9*block_ptr[A] + 3*i*count[A].
+        row_start = 9 * block_ptr[:-1, None] + 3 * np.arange(3)[None, :] * count[:, None]
+        self.nnz = int(9 * block_ptr[-1])
+        self.indptr = np.append(row_start.ravel(), self.nnz).astype(np.int32)
+        a_node = conn.T[self.pairs[:, 0]][:, :, None, None]                   # (P, e, 1, 1)
+        i = np.arange(3)[:, None]
+        kk = np.arange(3)[None, :]
+        entry_map = (9 * block_ptr[a_node] + 3 * i * count[a_node]
+                     + 3 * (block_of - block_ptr[a_node]) + kk)             # (P, e, i, k)
+        self.entry_maps = tuple(np.ascontiguousarray(entry_map[:, part]) for part in parts)
+        local = np.arange(len(block_keys)) - block_ptr[block_row]
+        block_pos = (9 * block_ptr[block_row, None, None] + 3 * i * count[block_row, None, None]
+                     + 3 * local[:, None, None] + kk)                        # (blocks, i, k)
+        self.indices = np.empty(self.nnz, dtype=np.int32)
+        self.indices[block_pos.ravel()] = np.broadcast_to(
+            3 * block_col[:, None, None] + kk, block_pos.shape).ravel()
+        probe = sp.csr_matrix((np.arange(self.nnz, dtype=float), self.indices, self.indptr),
+                              shape=(self.n_dofs, self.n_dofs)).T.tocsr()
+        probe.sort_indices()
+        self.transpose = probe.data.astype(np.int64)
+        self.dofs = 3 * conn.T[:, :, None] + np.arange(3)                   # (a, e, i)
+
+    def accumulate(self, ke: NDArray[np.float64], part: int) -> NDArray[np.float64]:
+        """CSR data (nnz,) of A from the pair blocks ke (P, m', 3, 3) of part ``part``."""
+        return np.bincount(self.entry_maps[part].ravel(), weights=ke.ravel(),
+                           minlength=self.nnz)
+
+    def matrix(self, data: NDArray[np.float64]) -> sp.csr_matrix:
+        """The symmetric (3n, 3n) CSR matrix A + A^T from the CSR data of A."""
+        return sp.csr_matrix((data + data[self.transpose], self.indices.copy(),
+                              self.indptr.copy()), shape=(self.n_dofs, self.n_dofs))
+
+    def vector(self, fe: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Sum of element vectors fe (k, m, 3) into the global (3n,) vector."""
+        return np.bincount(self.dofs.ravel(), weights=fe.ravel(), minlength=self.n_dofs)
+
+
+class _Kernel:
+    """Total-Lagrangian kinematics, forces and tangents on one element set (q points, k nodes).
+
+    dn_dxi (q, k, d) reference gradients; jinv (q, m, d, d) inverse reference Jacobians
+    (dN/dX = dN/dxi jinv); wdet (q, m) weight * det J (* thickness for the membrane);
+    f_ref (q, m, 3, d) dX/dY (identity for the solid, the in-plane basis for the membrane).
+    Element matrices come out as node-pair blocks in the layout of ``_SparsePattern``.
+    """
+
+    def __init__(self, pattern: _SparsePattern, conn: NDArray[np.int64],
+                 dn_dxi: NDArray[np.float64], jinv: NDArray[np.float64],
+                 wdet: NDArray[np.float64], f_ref: NDArray[np.float64]) -> None:
+        q, k, d = dn_dxi.shape
+        self.conn, self.jinv, self.wdet, self.f_ref = conn, jinv, wdet, f_ref
+        self.dn_rows = dn_dxi.transpose(0, 2, 1).reshape(q * d, k)          # (q alpha, a)
+        self.dn_cols = self.dn_rows.T.copy()                                # (a, q alpha)
+        a, b = pattern.pairs.T
+        self.pair_weight = pattern.pair_weight
+        self.phi = (pattern.pair_weight[:, None, None, None]
+                    * np.einsum("qpx,qpy->pqxy", dn_dxi[:, a], dn_dxi[:, b])
+                    ).reshape(len(a), q * d * d)                            # (P, q alpha beta)
+        self.pairs = pattern.pairs
+        self.shape = (q, k, d)
+
+    def deformation_gradient(self, u: NDArray[np.float64], elements: slice = slice(None)
+                             ) -> NDArray[np.float64]:
+        """F (q, m', 3, d) at the quadrature points of ``elements``."""
+        q, k, d = self.shape
+        u_t = np.asarray(u, dtype=float).reshape(-1, 3)[self.conn[elements].T]  # (a, e, i)
+        m = u_t.shape[1]
+        grad_xi = (self.dn_rows @ u_t.reshape(k, m * 3)).reshape(q, d, m, 3)
+        return self.f_ref[:, elements] + np.einsum("qxmi,qmxl->qmil", grad_xi,
+                                                    self.jinv[:, elements])
+
+    def forces(self, f: NDArray[np.float64], s: NDArray[np.float64],
+               elements: slice = slice(None)) -> NDArray[np.float64]:
+        """Element forces (k, m', 3): f_ai = sum_q w F_iJ S_JL G_aL."""
+        q, k, d = self.shape
+        p = np.matmul(f, s) * self.wdet[:, elements, None, None]
+        r = np.einsum("qmxl,qmil->qxmi", self.jinv[:, elements], p)         # (q, alpha, e, i)
+        return (self.dn_cols @ r.reshape(q * d, -1)).reshape(k, -1, 3)
+
+    def tangents(self, f: NDArray[np.float64], s: NDArray[np.float64], cc: NDArray[np.float64],
+                 elements: slice = slice(None)) -> NDArray[np.float64]:
+        """Element tangent pair blocks (P, m', 3, 3), material plus geometric part.
+
+        D_iLkN = w (F_iJ CC_JLMN F_kM + delta_ik S_LN); H_alpha i beta k = J^-1_alpha L
+        D_iLkN J^-1_beta N; K_(ab)(eik) = Phi_(ab)(q alpha beta) H_(q alpha beta)(e i k).
+        """
+        q, k, d = self.shape
+        d4 = np.einsum("qmij,qmjlpn,qmkp->qmilkn", f, cc, f, optimize=True)
+        d4 += np.einsum("ik,qmln->qmilkn", np.eye(3), s)
+        d4 *= self.wdet[:, elements, None, None, None, None]
+        jinv = self.jinv[:, elements]
+        h = np.einsum("qmxl,qmilkn,qmyn->qxymik", jinv, d4, jinv, optimize=True)
+        return (self.phi @ h.reshape(q * d * d, -1)).reshape(len(self.phi), -1, 3, 3)
+
+    def masses(self, shape: NDArray[np.float64], wdet_rho: NDArray[np.float64]
+               ) -> NDArray[np.float64]:
+        """Consistent element mass pair blocks (P, m, 3, 3) from N (q', k), rho w det J (q', m)."""
+        a, b = self.pairs.T
+        n_ab = self.pair_weight[:, None] * (shape[:, a] * shape[:, b]).T     # (P, q')
+        return (n_ab @ wdet_rho)[:, :, None, None] * np.eye(3)
+
+
+def _right_cauchy_green(f: NDArray[np.float64]) -> NDArray[np.float64]:
+    """C = F^T F (..., d, d) from F (..., 3, d)."""
+    return np.einsum("...ji,...jk->...ik", f, f)
+
+
+class SolidAssembler:
+    """Total-Lagrangian tetra10 Mooney-Rivlin soft tissue (Eq. (1)), 4-point quadrature.
+
+    nodes (n, 3) reference coordinates in m; tets (m, 10) VTK order; ``materials[region[e]]``
+    is element e's law. Displacements u are (n, 3) or (3n,) node-major, in m. Internally the
+    elements are sorted by region so each material works on a contiguous slice.
+    """
+
+    def __init__(self, nodes: NDArray[np.float64], tets: NDArray[np.int64],
+                 materials: Sequence[MooneyRivlin], region: NDArray[np.int64]) -> None:
+        self.nodes = np.asarray(nodes, dtype=float)
+        self.tets = np.asarray(tets, dtype=np.int64)
+        self.materials = tuple(materials)
+        self.region = np.asarray(region, dtype=np.int64)
+        if self.region.shape != (len(self.tets),) or (
+                len(self.tets) and not 0 <= self.region.min() <= self.region.max()
+                < len(self.materials)):
+            raise InvalidModelError("tet regions must index the material list, one per tet",
+                                    stage="assembly")
+        self.order = np.argsort(self.region, kind="stable")                 # internal -> input
+        bounds = np.searchsorted(self.region[self.order], np.arange(len(self.materials) + 1))
+        self.region_slices = tuple(slice(int(lo), int(hi))
+                                   for lo, hi in zip(bounds[:-1], bounds[1:]))
+        conn = self.tets[self.order]
+        xi, w = tet_quadrature(STIFFNESS_DEGREE_TET)
+        dn_dxi = tet10_shape_gradients(xi)
+        jinv, det = solid_jacobians(self.nodes[conn], dn_dxi)
+        self.pattern = _SparsePattern(conn, len(self.nodes), self.region_slices)
+        self.kernel = _Kernel(self.pattern, conn, dn_dxi, jinv, w[:, None] * det,
+                              np.broadcast_to(np.eye(3), jinv.shape))
+
+    def _checked_gradient(self, u: NDArray[np.float64], elements: slice = slice(None)
+                          ) -> NDArray[np.float64]:
+        """F (q, m', 3, 3); raises ConvergenceError if some det F <= 0 (an inverted element)."""
+        f = self.kernel.deformation_gradient(u, elements)
+        det = np.linalg.det(f)
+        if det.size and det.min() <= 0.0:
+            internal = np.arange(len(self.tets))[elements][np.unravel_index(np.argmin(det),
+                                                                             det.shape)[1]]
+            worst = int(self.order[internal])
+            raise ConvergenceError(
+                f"element {worst} inverted: det F = {det.min():.3g} <= 0 at a quadrature point",
+                stage="assembly", element=worst, min_det_f=float(det.min()))
+        return f
+
+    def residual_and_tangent(self, u: NDArray[np.float64]
+                             ) -> tuple[NDArray[np.float64], sp.csr_matrix]:
+        """Internal force f_int (3n,) = int B^T S dV and the consistent tangent (3n, 3n),
+        material plus geometric, exactly symmetric. Raises ConvergenceError if det F <= 0."""
+        f = self._checked_gradient(u)
+        c = _right_cauchy_green(f)
+        s = np.empty_like(c)
+        data = np.zeros(self.pattern.nnz)
+        for r, (mat, sel) in enumerate(zip(self.materials, self.region_slices)):
+            s[:, sel], cc = mat.pk2_and_tangent(c[:, sel])
+            data += self.pattern.accumulate(self.kernel.tangents(f[:, sel], s[:, sel], cc, sel), r)
+        return self.pattern.vector(self.kernel.forces(f, s)), self.pattern.matrix(data)
+
+    def internal_force(self, u: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Internal force f_int (3n,); raises ConvergenceError if some det F <= 0."""
+        f = self._checked_gradient(u)
+        c = _right_cauchy_green(f)
+        s = np.empty_like(c)
+        for mat, sel in zip(self.materials, self.region_slices):
+            s[:, sel] = mat.pk2(c[:, sel])
+        return self.pattern.vector(self.kernel.forces(f, s))
+
+    def energy(self, u: NDArray[np.float64]) -> float:
+        """Stored strain energy in J; +inf if some det F <= 0 (an inadmissible state, so a
+        backtracking line search rejects it)."""
+        f = self.kernel.deformation_gradient(u)
+        if f.size and np.linalg.det(f).min() <= 0.0:
+            return float("inf")
+        c = _right_cauchy_green(f)
+        return float(sum(np.sum(mat.strain_energy_density(c[:, sel]) * self.kernel.wdet[:, sel])
+                         for mat, sel in zip(self.materials, self.region_slices)))
+
+    def stiffness_of_region(self, u: NDArray[np.float64], region_index: int) -> sp.csr_matrix:
+        """Tangent (3n, 3n) of the elements of region ``region_index`` only (Rayleigh beta K
+        per tissue). Same sparsity pattern as the full tangent (explicit zeros elsewhere)."""
+        sel = self.region_slices[region_index]
+        f = self._checked_gradient(u, sel)
+        s, cc = self.materials[region_index].pk2_and_tangent(_right_cauchy_green(f))
+        return self.pattern.matrix(
+            self.pattern.accumulate(self.kernel.tangents(f, s, cc, sel), region_index))
+
+    def mass_matrix(self, density_kg_m3: Sequence[float]) -> sp.csr_matrix:
+        """Consistent mass (3n, 3n), ``density_kg_m3[r]`` for region r (14-point rule)."""
+        if len(density_kg_m3) != len(self.materials):
+            raise InvalidModelError(f"{len(density_kg_m3)} densities for "
+                                    f"{len(self.materials)} regions", stage="assembly")
+        xi, w = tet_quadrature(MASS_DEGREE_TET)
+        _, det = solid_jacobians(self.nodes[self.tets[self.order]], tet10_shape_gradients(xi))
+        shape = tet10_shape(xi)
+        data = np.zeros(self.pattern.nnz)
+        for r, (rho, sel) in enumerate(zip(density_kg_m3, self.region_slices)):
+            data += self.pattern.accumulate(
+                self.kernel.masses(shape, w[:, None] * det[:, sel] * float(rho)), r)
+        return self.pattern.matrix(data)
+
+    def log_strain(self, u: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Peak absolute principal logarithmic strain per element (m,), input element order:
+        max over quadrature points and i of |ln lambda_i|, lambda_i the principal stretches
+        (square roots of the eigenvalues of C)."""
+        eig_c = np.linalg.eigvalsh(_right_cauchy_green(self.kernel.deformation_gradient(u)))
+        peak = np.empty(len(self.tets))
+        peak[self.order] = np.abs(0.5 * np.log(eig_c)).max(axis=(0, 2))
+        return peak
+
+    def min_jacobian(self, u: NDArray[np.float64]) -> float:
+        """Smallest det F over all quadrature points (<= 0: an inverted element)."""
+        return float(np.linalg.det(self.kernel.deformation_gradient(u)).min())
+
+
+class MembraneAssembler:
+    """Total-Lagrangian triangle6 skin membrane (plane-stress St Venant-Kirchhoff), 3 points.
+
+    The surface Green strain is taken in a local orthonormal in-plane basis E of the reference
+    surface at each quadrature point (``solver.elements.surface_frames``): F (3 x 2) =
+    E + sum_a u_a (dN_a/dY)^T, C = F^T F (2 x 2). nodes (n, 3), tris (s, 6) VTK order.
+    """
+
+    def __init__(self, nodes: NDArray[np.float64], tris: NDArray[np.int64],
+                 material: LinearElasticMembrane) -> None:
+        self.nodes = np.asarray(nodes, dtype=float)
+        self.tris = np.asarray(tris, dtype=np.int64)
+        self.material = material
+        xi, w = tri_quadrature(STIFFNESS_DEGREE_TRI)
+        dn_dxi = tri6_shape_gradients(xi)
+        basis, jinv, area = surface_frames(self.nodes[self.tris], dn_dxi)
+        self.pattern = _SparsePattern(self.tris, len(self.nodes), [slice(0, len(self.tris))])
+        self.kernel = _Kernel(self.pattern, self.tris, dn_dxi, jinv,
+                              w[:, None] * area * material.thickness_m, basis)
+
+    def _stress(self, u: NDArray[np.float64]
+                ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        f = self.kernel.deformation_gradient(u)
+        s, cc = self.material.pk2_and_tangent(_right_cauchy_green(f))
+        return f, s, cc
+
+    def residual_and_tangent(self, u: NDArray[np.float64]
+                             ) -> tuple[NDArray[np.float64], sp.csr_matrix]:
+        """Internal force (3n,) and consistent tangent (3n, 3n) of the skin."""
+        f, s, cc = self._stress(u)
+        return (self.pattern.vector(self.kernel.forces(f, s)),
+                self.pattern.matrix(self.pattern.accumulate(self.kernel.tangents(f, s, cc), 0)))
+
+    def internal_force(self, u: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Internal force (3n,) of the skin."""
+        f = self.kernel.deformation_gradient(u)
+        s = self.material.pk2(_right_cauchy_green(f))
+        return self.pattern.vector(self.kernel.forces(f, s))
+
+    def stiffness(self, u: NDArray[np.float64]) -> sp.csr_matrix:
+        """Consistent tangent (3n, 3n) of the skin."""
+        f, s, cc = self._stress(u)
+        return self.pattern.matrix(self.pattern.accumulate(self.kernel.tangents(f, s, cc), 0))
+
+    def energy(self, u: NDArray[np.float64]) -> float:
+        """Stored membrane strain energy in J."""
+        c = _right_cauchy_green(self.kernel.deformation_gradient(u))
+        return float(np.sum(self.material.strain_energy_density(c) * self.kernel.wdet))
+
+    def mass_matrix(self, density_kg_m3: float) -> sp.csr_matrix:
+        """Consistent mass (3n, 3n) of the skin layer, density * thickness per area (6 points)."""
+        xi, w = tri_quadrature(MASS_DEGREE_TRI)
+        _, _, area = surface_frames(self.nodes[self.tris], tri6_shape_gradients(xi))
+        wdet_rho = w[:, None] * area * self.material.thickness_m * density_kg_m3
+        return self.pattern.matrix(
+            self.pattern.accumulate(self.kernel.masses(tri6_shape(xi), wdet_rho), 0))

@@ -1,0 +1,204 @@
+"""Constitutive laws of the soft tissue and the skin (MODEL.md 2, the paper's Table 2).
+
+Both laws work in the total-Lagrangian form the assembly needs: from the right Cauchy-Green
+tensor C they return the second Piola-Kirchhoff stress S = 2 dW/dC and the material tangent
+CC = dS/dE = 2 dS/dC (E the Green strain), in closed form, batched over leading axes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+_I3 = np.eye(3)
+
+
+def _sym_product(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(a (.) b)_ijkl = (a_ik b_jl + a_il b_jk) / 2 for (..., d, d) tensors: (..., d, d, d, d)."""
+    x = np.einsum("...ik,...jl->...ijkl", a, b)
+    return 0.5 * (x + np.swapaxes(x, -1, -2))
+
+
+def _outer(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(a x b)_ijkl = a_ij b_kl for (..., d, d) tensors: (..., d, d, d, d)."""
+    return np.einsum("...ij,...kl->...ijkl", a, b)
+
+
+def _as_fourth_order(x: NDArray[np.float64]) -> NDArray[np.float64]:
+    """A scalar field (...) broadcastable against (..., d, d, d, d)."""
+    return x[..., None, None, None, None]
+
+
+_SYM_IDENTITY = _sym_product(_I3, _I3)
+"""II_ijkl = (delta_ik delta_jl + delta_il delta_jk) / 2."""
+
+
+@dataclass(frozen=True)
+class MooneyRivlin:
+    """Compressible Mooney-Rivlin solid in the Abaqus form of Eq. (1), SI units.
+
+    W = C10 (I1bar - 3) + C01 (I2bar - 3) + (J - 1)^2 / D1, with I1bar = J^(-2/3) I1,
+    I2bar = J^(-4/3) I2, J = det F. Small-strain limits: mu0 = 2 (C10 + C01), K0 = 2 / D1.
+    """
+
+    c10_pa: float
+    c01_pa: float
+    d1_per_pa: float
+
+    @classmethod
+    def from_parameters(cls, c10_kpa: float, c01_kpa: float, d1_per_mpa: float) -> MooneyRivlin:
+        """From Table 2 units: C10, C01 in kPa, D1 in 1/MPa (MODEL.md 2)."""
+        return cls(c10_pa=1e3 * c10_kpa, c01_pa=1e3 * c01_kpa, d1_per_pa=1e-6 * d1_per_mpa)
+
+    @property
+    def mu0_pa(self) -> float:
+        """Initial shear modulus 2 (C10 + C01)."""
+        return 2.0 * (self.c10_pa + self.c01_pa)
+
+    @property
+    def k0_pa(self) -> float:
+        """Initial bulk modulus 2 / D1."""
+        return 2.0 / self.d1_per_pa
+
+    @property
+    def nu0(self) -> float:
+        """Initial Poisson ratio (3 K0 - 2 mu0) / (2 (3 K0 + mu0))."""
+        return (3.0 * self.k0_pa - 2.0 * self.mu0_pa) / (2.0 * (3.0 * self.k0_pa + self.mu0_pa))
+
+    def strain_energy_density(self, c: NDArray[np.float64]) -> NDArray[np.float64]:
+        """W (...) in J/m^3 per reference volume from C (..., 3, 3); needs det C > 0."""
+        i1, i2, i3 = _invariants(c)
+        j = np.sqrt(i3)
+        return (self.c10_pa * (i1 * i3 ** (-1.0 / 3.0) - 3.0)
+                + self.c01_pa * (i2 * i3 ** (-2.0 / 3.0) - 3.0)
+                + (j - 1.0) ** 2 / self.d1_per_pa)
+
+    def _w3(self, i1: NDArray[np.float64], i2: NDArray[np.float64], i3: NDArray[np.float64]
+            ) -> NDArray[np.float64]:
+        """dW/dI3 (...) (see ``pk2_and_tangent``)."""
+        j = np.sqrt(i3)
+        return (-self.c10_pa * i1 * i3 ** (-4.0 / 3.0) / 3.0
+                - 2.0 * self.c01_pa * i2 * i3 ** (-5.0 / 3.0) / 3.0
+                + (j - 1.0) / (self.d1_per_pa * j))
+
+    def pk2(self, c: NDArray[np.float64]) -> NDArray[np.float64]:
+        """S = 2 (W_1 1 + W_2 (I1 1 - C) + W_3 I3 C^-1) (..., 3, 3) from C (..., 3, 3)."""
+        i1, i2, i3 = _invariants(c)
+        return self._pk2(c, i1, i2, i3, _inv3(c))
+
+    def _pk2(self, c: NDArray[np.float64], i1: NDArray[np.float64], i2: NDArray[np.float64],
+             i3: NDArray[np.float64], c_inv: NDArray[np.float64]) -> NDArray[np.float64]:
+        """S from C, its invariants and its inverse (see ``pk2``)."""
+        w1 = self.c10_pa * i3 ** (-1.0 / 3.0)
+        w2 = self.c01_pa * i3 ** (-2.0 / 3.0)
+        w3 = self._w3(i1, i2, i3)
+        eye = np.broadcast_to(_I3, c.shape)
+        return 2.0 * (w1[..., None, None] * eye
+                      + w2[..., None, None] * (i1[..., None, None] * eye - c)
+                      + (w3 * i3)[..., None, None] * c_inv)
+
+    def pk2_and_tangent(self, c: NDArray[np.float64]
+                        ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """S (..., 3, 3) and CC = dS/dE (..., 3, 3, 3, 3) from C (..., 3, 3); needs det C > 0.
+
+        W is written in the invariants (I1, I2, I3) of C with partials W_a, W_ab:
+        W_1 = C10 I3^(-1/3), W_2 = C01 I3^(-2/3),
+        W_3 = -C10 I1 I3^(-4/3)/3 - 2 C01 I2 I3^(-5/3)/3 + (J - 1)/(D1 J),
+        W_13 = -C10 I3^(-4/3)/3, W_23 = -2 C01 I3^(-5/3)/3,
+        W_33 = 4 C10 I1 I3^(-7/3)/9 + 10 C01 I2 I3^(-8/3)/9 + 1/(2 D1 J^3), the others zero.
+        With dI1/dC = 1, dI2/dC = I1 1 - C, dI3/dC = I3 C^-1:
+        S = 2 (W_1 dI1 + W_2 dI2 + W_3 dI3), and
+        CC = 4 (sum_ab W_ab dIa x dIb + W_2 (1 x 1 - II) + W_3 I3 (C^-1 x C^-1 - C^-1 (.) C^-1)),
+        evaluated as 4 (sum_pq M_pq V_p x V_q - W_2 II - W_3 I3 C^-1 (.) C^-1) with V = (1, C,
+        C^-1), M_11 = W_2, M_13 = I3 (W_13 + I1 W_23), M_23 = -I3 W_23,
+        M_33 = I3^2 W_33 + I3 W_3 (M symmetric, the others zero).
+        """
+        i1, i2, i3 = _invariants(c)
+        j = np.sqrt(i3)
+        c10, c01, d1 = self.c10_pa, self.c01_pa, self.d1_per_pa
+        w2 = c01 * i3 ** (-2.0 / 3.0)
+        w3 = self._w3(i1, i2, i3)
+        w13 = -c10 * i3 ** (-4.0 / 3.0) / 3.0
+        w23 = -2.0 * c01 * i3 ** (-5.0 / 3.0) / 3.0
+        w33 = (4.0 * c10 * i1 * i3 ** (-7.0 / 3.0) / 9.0
+               + 10.0 * c01 * i2 * i3 ** (-8.0 / 3.0) / 9.0 + 0.5 / (d1 * j ** 3))
+        c_inv = _inv3(c)
+        # The rank-one terms are sum_pq M_pq V_p x V_q over V = (1, C, C^-1).
+        basis = np.stack([np.broadcast_to(_I3, c.shape), c, c_inv], axis=-3)
+        basis = basis.reshape(c.shape[:-2] + (3, 9))
+        coef = np.zeros(c.shape[:-2] + (3, 3))
+        coef[..., 0, 0] = w2
+        coef[..., 0, 2] = coef[..., 2, 0] = i3 * (w13 + w23 * i1)
+        coef[..., 1, 2] = coef[..., 2, 1] = -w23 * i3
+        coef[..., 2, 2] = w33 * i3 ** 2 + w3 * i3
+        rank_one = np.matmul(np.swapaxes(basis, -1, -2), np.matmul(coef, basis))
+        tangent = rank_one.reshape(c.shape + (3, 3)) - _as_fourth_order(w2) * _SYM_IDENTITY
+        tangent -= _as_fourth_order(w3 * i3) * _sym_product(c_inv, c_inv)
+        tangent *= 4.0
+        return self._pk2(c, i1, i2, i3, c_inv), tangent
+
+
+def _invariants(c: NDArray[np.float64]
+                ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """I1 = tr C, I2 = (I1^2 - tr C^2)/2, I3 = det C, each (...), from C (..., 3, 3)."""
+    i1 = np.trace(c, axis1=-2, axis2=-1)
+    i2 = 0.5 * (i1 ** 2 - np.einsum("...ij,...ji->...", c, c))
+    return i1, i2, _det3(c)
+
+
+def _cofactor3(a: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Cofactor matrix cof(A) (..., 3, 3) = det(A) A^-T, elementwise (no LAPACK call)."""
+    r0, r1, r2 = a[..., 0, :], a[..., 1, :], a[..., 2, :]
+    return np.stack([np.cross(r1, r2), np.cross(r2, r0), np.cross(r0, r1)], axis=-2)
+
+
+def _det3(a: NDArray[np.float64]) -> NDArray[np.float64]:
+    """det A (...) of (..., 3, 3) by the triple product."""
+    return np.einsum("...i,...i->...", a[..., 0, :], np.cross(a[..., 1, :], a[..., 2, :]))
+
+
+def _inv3(a: NDArray[np.float64]) -> NDArray[np.float64]:
+    """A^-1 (..., 3, 3) = cof(A)^T / det A."""
+    return np.swapaxes(_cofactor3(a), -1, -2) / _det3(a)[..., None, None]
+
+
+@dataclass(frozen=True)
+class LinearElasticMembrane:
+    """Skin (Table 2, linear elastic) as a St Venant-Kirchhoff plane-stress membrane, SI units.
+
+    Linear in the surface Green strain E (2 x 2, local in-plane basis): the large-rotation
+    correct reading of "linear elastic". S = E_Y/(1 - nu^2) ((1 - nu) E + nu tr(E) 1) is the
+    PK2 stress; the force per reference area is thickness * S. Thickness change is not tracked
+    (plane stress, membrane resultants only; no bending stiffness).
+    """
+
+    e_pa: float
+    nu: float
+    thickness_m: float
+
+    @classmethod
+    def from_parameters(cls, e_mpa: float, nu: float, thickness_mm: float) -> LinearElasticMembrane:
+        """From Table 2 / parameter-set units: E in MPa, thickness in mm."""
+        return cls(e_pa=1e6 * e_mpa, nu=nu, thickness_m=1e-3 * thickness_mm)
+
+    def plane_stress_tensor(self) -> NDArray[np.float64]:
+        """CC (2, 2, 2, 2): E_Y/(1 - nu^2) ((1 - nu) II + nu 1 x 1), constant."""
+        eye = np.eye(2)
+        return self.e_pa / (1.0 - self.nu ** 2) * (
+            (1.0 - self.nu) * _sym_product(eye, eye) + self.nu * _outer(eye, eye))
+
+    def strain_energy_density(self, c: NDArray[np.float64]) -> NDArray[np.float64]:
+        """W = E : CC : E / 2 (...) in J/m^3 from the surface C (..., 2, 2)."""
+        e = 0.5 * (c - np.eye(2))
+        return 0.5 * np.einsum("...ij,ijkl,...kl->...", e, self.plane_stress_tensor(), e)
+
+    def pk2(self, c: NDArray[np.float64]) -> NDArray[np.float64]:
+        """S (..., 2, 2) from the surface C (..., 2, 2)."""
+        return np.einsum("ijkl,...kl->...ij", self.plane_stress_tensor(), 0.5 * (c - np.eye(2)))
+
+    def pk2_and_tangent(self, c: NDArray[np.float64]
+                        ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """S (..., 2, 2) and CC (..., 2, 2, 2, 2) from the surface C (..., 2, 2)."""
+        return self.pk2(c), np.broadcast_to(self.plane_stress_tensor(), c.shape + (2, 2))

@@ -1,0 +1,68 @@
+"""``havsim exposure REQUEST.json [-o RESULT.json] [--csv BANDS.csv]`` (solver.exposure.cli)."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from pathlib import Path
+
+import pytest
+
+from solver.exposure import ExposureResult
+from solver.exposure.cli import CSV_COLUMNS, main
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+
+
+def _write(tmp_path: Path, payload: dict) -> Path:
+    path = tmp_path / "request.json"
+    path.write_text(json.dumps(payload))
+    return path
+
+
+@pytest.mark.parametrize("example", sorted(EXAMPLES.glob("exposure-*.json")), ids=lambda p: p.name)
+def test_examples_run(example: Path, tmp_path: Path) -> None:
+    out, bands = tmp_path / "result.json", tmp_path / "bands.csv"
+    assert main([str(example), "-o", str(out), "--csv", str(bands)]) == 0
+    result = ExposureResult.model_validate_json(out.read_text())
+    rows = list(csv.reader(io.StringIO(bands.read_text())))
+    assert tuple(rows[0]) == CSV_COLUMNS
+    assert len(rows) - 1 == sum(len(t.bands.nominal_hz) for t in result.tasks)
+    assert {r[0] for r in rows[1:]} == {t.name for t in result.tasks}
+
+
+def test_forestry_day_from_annex_e(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """ISO 5349-2 E.3 a_hv values given as one 100 Hz line each (|Wh| = 0.1602 at 10^2 Hz)."""
+    tasks = [{"name": n, "duration_h": h, "spectrum": {
+        "frequencies_hz": [100.0], "x_m_s2": [a / 0.16018], "y_m_s2": [0], "z_m_s2": [0]}}
+        for n, a, h in (("brush saw", 4.6, 2), ("felling", 6.0, 1), ("stripping", 3.6, 2))]
+    assert main([str(_write(tmp_path, {"tasks": tasks}))]) == 0
+    captured = capsys.readouterr()
+    result = ExposureResult.model_validate_json(captured.out)
+    assert abs(result.a8_m_s2 - 3.6) <= 0.05
+    assert "A(8) = 3.6" in captured.err
+
+
+def test_invalid_request_names_the_field(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    bad = {"tasks": [{"name": "t", "duration_h": -2, "third_octave": {
+        "band_centres_hz": [16], "x_m_s2": [1], "y_m_s2": [1], "z_m_s2": [1]}}]}
+    assert main([str(_write(tmp_path, bad))]) == 2
+    err = capsys.readouterr().err
+    assert "tasks.0.duration_h" in err and "greater than 0" in err
+
+
+def test_missing_file_and_broken_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main([str(tmp_path / "nope.json")]) == 2
+    assert "cannot read" in capsys.readouterr().err
+    broken = tmp_path / "broken.json"
+    broken.write_text("{\"tasks\": [")
+    assert main([str(broken)]) == 2
+    assert "invalid request" in capsys.readouterr().err
+
+
+def test_unwritable_output(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    ok = {"tasks": [{"name": "t", "duration_h": 1, "third_octave": {
+        "band_centres_hz": [16], "x_m_s2": [1], "y_m_s2": [1], "z_m_s2": [1]}}]}
+    assert main([str(_write(tmp_path, ok)), "-o", str(tmp_path / "no" / "dir" / "r.json")]) == 2
+    assert "cannot write" in capsys.readouterr().err

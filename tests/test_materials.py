@@ -1,0 +1,163 @@
+"""Closed-form checks of the constitutive laws (MODEL.md 2, Eq. (1), Table 2).
+
+Cauchy stress of the Abaqus Mooney-Rivlin form (Eq. (1)), used as the reference below:
+with W = C10 (I1bar - 3) + C01 (I2bar - 3) + (J - 1)^2 / D1 and Bbar = J^(-2/3) F F^T,
+    sigma = (2/J) dev[(C10 + C01 I1bar) Bbar - C01 Bbar^2] + (2/D1)(J - 1) 1
+(the push-forward of S = 2 dW/dC; e.g. Abaqus Theory Manual 4.6.1, Holzapfel 2000 6.5).
+The implementation works in (I1, I2, I3) of C and returns S; these tests compare
+sigma = F S F^T / J with the formula above, which shares no code with it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+from solver.materials import LinearElasticMembrane, MooneyRivlin
+
+HAND = MooneyRivlin.from_parameters(c10_kpa=1.9, c01_kpa=3.4, d1_per_mpa=3.2)   # Table 2
+ARM = MooneyRivlin.from_parameters(c10_kpa=1.5, c01_kpa=3.3, d1_per_mpa=3.6)
+
+
+def cauchy(mat: MooneyRivlin, f: np.ndarray) -> np.ndarray:
+    """sigma = F S F^T / J from the implementation."""
+    s, _ = mat.pk2_and_tangent(f.T @ f)
+    return f @ s @ f.T / np.linalg.det(f)
+
+
+def test_table2_units_and_small_strain_moduli() -> None:
+    """D1 is read in 1/MPa (MODEL.md 2): mu0 = 10.6 kPa, K0 = 0.625 MPa, nu0 about 0.49."""
+    assert HAND.c10_pa == pytest.approx(1900.0) and HAND.d1_per_pa == pytest.approx(3.2e-6)
+    assert HAND.mu0_pa == pytest.approx(2 * (1900.0 + 3400.0))
+    assert HAND.k0_pa == pytest.approx(2 / 3.2e-6)
+    assert HAND.mu0_pa == pytest.approx(10.6e3) and HAND.k0_pa == pytest.approx(0.625e6)
+    assert HAND.nu0 == pytest.approx(0.49, abs=0.005)
+    assert ARM.nu0 == pytest.approx(0.49, abs=0.005)
+
+
+@pytest.mark.parametrize("mat", [HAND, ARM])
+def test_small_strain_limit_is_isotropic_linear_elasticity(mat: MooneyRivlin) -> None:
+    """At C = 1 the tangent is K0 1x1 + 2 mu0 (II - 1x1/3), and S(small eps) = that : eps."""
+    eye = np.eye(3)
+    one_one = np.einsum("ij,kl->ijkl", eye, eye)
+    sym = 0.5 * (np.einsum("ik,jl->ijkl", eye, eye) + np.einsum("il,jk->ijkl", eye, eye))
+    expected = mat.k0_pa * one_one + 2 * mat.mu0_pa * (sym - one_one / 3)
+    s0, tangent = mat.pk2_and_tangent(eye)
+    assert np.abs(s0).max() < 1e-9 * mat.mu0_pa
+    np.testing.assert_allclose(tangent, expected, atol=1e-9 * mat.k0_pa)
+    rng = np.random.default_rng(3)
+    eps = 1e-7 * rng.standard_normal((3, 3))
+    eps = 0.5 * (eps + eps.T)
+    s, _ = mat.pk2_and_tangent(eye + 2 * eps)
+    linear = mat.k0_pa * np.trace(eps) * eye + 2 * mat.mu0_pa * (eps - np.trace(eps) * eye / 3)
+    np.testing.assert_allclose(s, linear, atol=1e-5 * np.abs(linear).max())
+
+
+def uniaxial_closed_form(mat: MooneyRivlin, stretch: float) -> tuple[float, float]:
+    """Lateral stretch mu and axial Cauchy stress of compressible uniaxial stress.
+
+    F = diag(l, m, m), J = l m^2, a = J^(-2/3) l^2, b = J^(-2/3) m^2 (Bbar = diag(a, b, b)).
+    T = (C10 + C01 I1bar) Bbar - C01 Bbar^2 = diag(t1, t2, t2) with t1 - t2 = (a - b)(C10 + C01 b),
+    so sigma_11 = (4/3J)(a - b)(C10 + C01 b) + p and sigma_22 = -(2/3J)(a - b)(C10 + C01 b) + p,
+    p = 2 (J - 1)/D1. The lateral stretch solves sigma_22 = 0; then
+    sigma_11 = sigma_11 - sigma_22 = (2/J)(a - b)(C10 + C01 b).
+    """
+    def parts(m: float) -> tuple[float, float, float]:
+        j = stretch * m * m
+        a, b = j ** (-2 / 3) * stretch ** 2, j ** (-2 / 3) * m ** 2
+        return j, (a - b) * (mat.c10_pa + mat.c01_pa * b), 2 * (j - 1) / mat.d1_per_pa
+
+    def lateral(m: float) -> float:
+        j, dev, p = parts(m)
+        return -2 / (3 * j) * dev + p
+
+    m = brentq(lateral, 0.2, 3.0, xtol=1e-15)
+    j, dev, _ = parts(m)
+    return m, 2 / j * dev
+
+
+@pytest.mark.parametrize("stretch", [0.6, 0.85, 1.2, 1.8])
+def test_uniaxial_tension_and_compression(stretch: float) -> None:
+    m, sigma11 = uniaxial_closed_form(HAND, stretch)
+    sigma = cauchy(HAND, np.diag([stretch, m, m]))
+    assert sigma[0, 0] == pytest.approx(sigma11, rel=1e-9)
+    assert np.abs(sigma[1:, 1:]).max() < 1e-8 * abs(sigma11)
+    assert np.abs(sigma - np.diag(np.diag(sigma))).max() < 1e-10 * abs(sigma11)
+    # Nearly incompressible: J stays within about (1 - 2 nu0) of 1, far from the
+    # incompressible m = stretch^(-1/2) only by the bulk compliance.
+    assert abs(stretch * m * m - 1) < 0.05
+    assert np.sign(sigma11) == np.sign(stretch - 1)
+
+
+@pytest.mark.parametrize("gamma", [0.1, 0.5, 1.0])
+def test_simple_shear(gamma: float) -> None:
+    """F = 1 + gamma e1 x e2, J = 1, Bbar = B. From the formula above:
+    sigma_12 = 2 (C10 + C01) gamma, N1 = sigma_11 - sigma_22 = 2 (C10 + C01) gamma^2,
+    N2 = sigma_22 - sigma_33 = -2 C01 gamma^2, sigma_33 = (2/3) gamma^2 (C01 - C10)."""
+    f = np.eye(3)
+    f[0, 1] = gamma
+    sigma = cauchy(HAND, f)
+    c10, c01 = HAND.c10_pa, HAND.c01_pa
+    assert sigma[0, 1] == pytest.approx(2 * (c10 + c01) * gamma, rel=1e-10)
+    assert sigma[0, 0] - sigma[1, 1] == pytest.approx(2 * (c10 + c01) * gamma ** 2, rel=1e-9)
+    assert sigma[1, 1] - sigma[2, 2] == pytest.approx(-2 * c01 * gamma ** 2, rel=1e-9)
+    assert sigma[2, 2] == pytest.approx(2 / 3 * gamma ** 2 * (c01 - c10), rel=1e-8)
+    assert abs(sigma[0, 2]) + abs(sigma[1, 2]) < 1e-9 * c10
+
+
+def random_c(rng: np.random.Generator, scale: float = 0.3) -> np.ndarray:
+    f = np.eye(3) + scale * rng.standard_normal((3, 3))
+    assert np.linalg.det(f) > 0.2
+    return f.T @ f
+
+
+def test_pk2_is_derivative_of_energy_and_tangent_of_pk2() -> None:
+    """S = 2 dW/dC and CC = 2 dS/dC by central differences (symmetric perturbations)."""
+    rng = np.random.default_rng(11)
+    c = random_c(rng)
+    s, tangent = HAND.pk2_and_tangent(c)
+    np.testing.assert_allclose(HAND.pk2(c), s, rtol=1e-13, atol=1e-9)
+    h = 1e-6
+    ds_num = np.zeros((3, 3, 3, 3))
+    dw_num = np.zeros((3, 3))
+    for k in range(3):
+        for l in range(3):
+            dc = np.zeros((3, 3))
+            dc[k, l] += h / 2
+            dc[l, k] += h / 2
+            ds_num[:, :, k, l] = (HAND.pk2(c + dc) - HAND.pk2(c - dc)) / h
+            dw_num[k, l] = (HAND.strain_energy_density(c + dc)
+                            - HAND.strain_energy_density(c - dc)) / h
+    assert np.abs(ds_num - tangent).max() < 1e-6 * np.abs(tangent).max()
+    assert np.abs(dw_num - s).max() < 1e-6 * np.abs(s).max()
+
+
+def test_tangent_symmetries_and_batching() -> None:
+    rng = np.random.default_rng(5)
+    c = np.stack([random_c(rng) for _ in range(6)]).reshape(2, 3, 3, 3)
+    s, tangent = HAND.pk2_and_tangent(c)
+    assert s.shape == (2, 3, 3, 3) and tangent.shape == (2, 3, 3, 3, 3, 3)
+    np.testing.assert_allclose(tangent, np.swapaxes(tangent, -1, -2), atol=1e-9)
+    np.testing.assert_allclose(tangent, np.swapaxes(tangent, -3, -4), atol=1e-9)
+    np.testing.assert_allclose(tangent, tangent.transpose(0, 1, 4, 5, 2, 3), atol=1e-9)
+    s1, t1 = HAND.pk2_and_tangent(c[1, 2])
+    np.testing.assert_allclose(s[1, 2], s1, rtol=1e-13)
+    np.testing.assert_allclose(tangent[1, 2], t1, rtol=1e-13)
+
+
+def test_membrane_plane_stress_svk() -> None:
+    """Uniaxial plane stress: E22 = -nu E11 gives S22 = 0 and S11 = E_Y E11; shear S12 = 2G E12."""
+    skin = LinearElasticMembrane.from_parameters(e_mpa=1.5, nu=0.46, thickness_mm=1.5)
+    assert skin.e_pa == pytest.approx(1.5e6) and skin.thickness_m == pytest.approx(1.5e-3)
+    e11 = 0.2
+    c = np.eye(2) + 2 * np.diag([e11, -skin.nu * e11])
+    s, tangent = skin.pk2_and_tangent(c)
+    assert s[0, 0] == pytest.approx(skin.e_pa * e11, rel=1e-12)
+    assert abs(s[1, 1]) < 1e-9 * skin.e_pa and abs(s[0, 1]) < 1e-9 * skin.e_pa
+    e12 = 0.05
+    s, _ = skin.pk2_and_tangent(np.array([[1.0, 2 * e12], [2 * e12, 1.0]]))
+    assert s[0, 1] == pytest.approx(2 * skin.e_pa / (2 * (1 + skin.nu)) * e12, rel=1e-12)
+    w = skin.strain_energy_density(np.eye(2) + 2 * np.diag([e11, -skin.nu * e11]))
+    assert w == pytest.approx(0.5 * skin.e_pa * e11 ** 2, rel=1e-12)
+    assert tangent.shape == (2, 2, 2, 2)
