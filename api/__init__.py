@@ -1,0 +1,1 @@
+"""havsim's HTTP API (FastAPI) and the ``havsim`` command; imports ``worker`` and ``solver``, never the reverse."""

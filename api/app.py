@@ -1,0 +1,337 @@
+"""The HTTP API (FastAPI, versioned under ``/v1``): ``create_app(settings)``.
+
+Routes that touch the store or the broker are plain ``def`` (FastAPI runs them in its thread
+pool), because the Redis, SQLite and Celery clients block. Every error is problem+json
+(``api.problems``); a caller is a tenant (the hash of its API key) and sees only its own jobs:
+another tenant's job id answers 404, exactly as an unknown one.
+"""
+
+
+import base64
+import binascii
+import csv
+import hashlib
+import io
+import json
+import time
+from contextlib import asynccontextmanager
+from typing import Annotated, Any, AsyncIterator, Literal, get_args
+
+from fastapi import APIRouter, Depends, FastAPI, Header, Query, Request, Response
+from fastapi.responses import JSONResponse
+from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
+
+from api import problems
+from api.problems import Problem, ProblemError
+from api.schemas import MAX_BATCH_SIZE, Batch, BatchCreate, Health, Job, JobPage, Presets, ParameterSetInfo, Readiness
+from solver import MODEL_VERSION, parameters
+from solver.errors import SolverError
+from solver.exposure.assessment import assess
+from solver.exposure.cli import band_table_csv
+from solver.exposure.models import ExposureRequest, ExposureResult
+from solver.request import MAX_FREQUENCIES, OUTPUT_POINTS, MeshSpec, Posture, SimulationRequest
+from solver.result import SimulationResult
+from worker.config import ConfigError, Settings, load_settings
+from worker.queue import enqueue, make_celery
+from worker.service import IdempotencyConflict, JobService
+from worker.store import JobRecord, open_store
+
+API_VERSION = "0.1.0"
+IdempotencyKey = Annotated[str | None, Header(alias="Idempotency-Key", min_length=1, max_length=200,
+                                              description="Retries with the same key return the same job")]
+_ERRORS: dict[int | str, dict[str, Any]] = {
+    code: {"model": Problem, "content": {problems.PROBLEM_JSON: {}}} for code in (401, 404, 422)}
+
+
+def tenant_of(api_key: str) -> str:
+    """The tenant an API key stands for: a hash, so keys are never stored."""
+    return hashlib.sha256(api_key.encode()).hexdigest()[:32]
+
+
+class BodyLimit:
+    """ASGI middleware: a request body over ``max_bytes`` is a 413 problem before any parsing."""
+
+    def __init__(self, app: ASGIApp, max_bytes: int) -> None:
+        self.app, self.max_bytes = app, max_bytes
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http" or scope["method"] in ("GET", "HEAD", "DELETE", "OPTIONS"):
+            await self.app(scope, receive, send)
+            return
+        declared = dict(scope["headers"]).get(b"content-length")
+        if declared is not None and declared.isdigit() and int(declared) > self.max_bytes:
+            await self._reject(send, int(declared))
+            return
+        chunks, total, more = [], 0, True
+        while more:
+            message = await receive()
+            if message["type"] == "http.disconnect":
+                return
+            chunk = message.get("body", b"")
+            total += len(chunk)
+            if total > self.max_bytes:
+                await self._reject(send, None)
+                return
+            chunks.append(chunk)
+            more = message.get("more_body", False)
+        body, replayed = b"".join(chunks), False
+
+        async def replay() -> Message:
+            nonlocal replayed
+            if replayed:
+                return await receive()
+            replayed = True
+            return {"type": "http.request", "body": body, "more_body": False}
+
+        await self.app(scope, replay, send)
+
+    async def _reject(self, send: Send, size: int | None) -> None:
+        body = problems.body_too_large(self.max_bytes, size)
+        await send({"type": "http.response.start", "status": 413,
+                    "headers": [(b"content-type", problems.PROBLEM_JSON.encode()),
+                                (b"content-length", str(len(body)).encode()), (b"connection", b"close")]})
+        await send({"type": "http.response.body", "body": body})
+
+
+def _encode_cursor(seq: int) -> str:
+    return base64.urlsafe_b64encode(f"seq:{seq}".encode()).decode().rstrip("=")
+
+
+def _decode_cursor(cursor: str) -> int:
+    try:
+        text = base64.urlsafe_b64decode(cursor + "=" * (-len(cursor) % 4)).decode()
+        kind, _, seq = text.partition(":")
+        if kind != "seq" or not seq.isdigit():
+            raise ValueError(text)
+        return int(seq)
+    except (ValueError, binascii.Error, UnicodeDecodeError):
+        raise ProblemError(422, "validation-error", "cursor: not a cursor this API returned",
+                           errors=[{"field": "cursor", "loc": ["query", "cursor"], "message": "not a cursor this API returned",
+                                    "error_type": "invalid_cursor", "bound": None}]) from None
+
+
+def _transmissibility_csv(harmonic: dict[str, Any]) -> str:
+    """One row per frequency: frequency_hz, then <point>_<x|y|z|rss> for every output point."""
+    points = harmonic["points"]
+    header = ["frequency_hz"] + [f"{p}_{a}" for p in points for a in ("x", "y", "z", "rss")]
+    columns = [harmonic["frequencies_hz"]] + [points[p]["transmissibility"][a] for p in points
+                                              for a in ("x", "y", "z", "rss")]
+    out = io.StringIO()
+    writer = csv.writer(out, lineterminator="\n")
+    writer.writerow(header)
+    writer.writerows(zip(*columns))
+    return out.getvalue()
+
+
+def _transmissibility_json(harmonic: dict[str, Any]) -> dict[str, Any]:
+    return {"frequencies_hz": harmonic["frequencies_hz"], "acceleration_m_s2": harmonic["acceleration_m_s2"],
+            "points": {p: v["transmissibility"] for p, v in harmonic["points"].items()},
+            "phase_deg": {p: v["phase_deg"] for p, v in harmonic["points"].items()}}
+
+
+def broker_ping(app_celery: Any) -> None:
+    """Raise unless the broker accepts a connection (Redis: the channel pings the server)."""
+    with app_celery.connection_for_write() as conn:
+        conn.ensure_connection(max_retries=1, timeout=2)
+        conn.channel().close()
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    """The API over the store and broker the settings choose; refuses to start without API keys."""
+    settings = (settings or load_settings()).check()
+    if not settings.api_keys:
+        raise ConfigError("HAVSIM_API_KEYS is empty: set comma-separated bearer tokens "
+                          "(`havsim serve` makes one when unset)")
+    store = open_store(settings)
+    celery = make_celery(settings)
+    service = JobService(store, lambda job_id: enqueue(celery, settings, job_id))
+    tenants = {tenant_of(k) for k in settings.api_keys}
+    bearer = HTTPBearer(auto_error=False, description="An API key from HAVSIM_API_KEYS")
+
+    def tenant(creds: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer)]) -> str:
+        if creds is None or tenant_of(creds.credentials) not in tenants:
+            raise ProblemError(401, "unauthorized", "send 'Authorization: Bearer <API key>' with a configured key",
+                               headers={"WWW-Authenticate": "Bearer"})
+        return tenant_of(creds.credentials)
+
+    Tenant = Annotated[str, Depends(tenant)]
+
+    @asynccontextmanager
+    async def lifespan(_: FastAPI) -> AsyncIterator[None]:
+        yield
+        store.close()
+
+    app = FastAPI(title="havsim", version=API_VERSION, lifespan=lifespan,
+                  description="Hand-arm vibration simulation service: submit a simulation request, poll the "
+                              "job, fetch the result document, pressure map, transmissibility and VTU model.")
+    app.add_middleware(BodyLimit, max_bytes=settings.max_body_bytes)
+    problems.install(app)
+    v1 = APIRouter(prefix="/v1", responses=_ERRORS)
+
+    def owned(tenant_id: str, job_id: str) -> JobRecord:
+        job = store.get_owned(tenant_id, job_id)
+        if job is None:
+            raise ProblemError(404, "not-found", f"no simulation {job_id}")
+        return job
+
+    def result_of(tenant_id: str, job_id: str) -> str:
+        job = owned(tenant_id, job_id)
+        doc = store.result(job_id) if job.status == "succeeded" else None
+        if doc is None:
+            raise ProblemError(409, "result-not-ready", f"the job is {job.status}; a result exists once it succeeded",
+                               job_status=job.status,
+                               error=None if job.error is None else problems.job_problem(job.error))
+        return doc
+
+    def section(tenant_id: str, job_id: str, analysis: Literal["grip", "harmonic"]) -> dict[str, Any]:
+        block = json.loads(result_of(tenant_id, job_id)).get(analysis)
+        if block is None:
+            raise ProblemError(404, "not-computed", f"the request of job {job_id} did not include the "
+                                                    f"'{analysis}' analysis")
+        return block
+
+    @v1.post("/simulations", status_code=202, response_model=Job, summary="Submit a simulation",
+             responses={200: {"model": Job, "description": "Idempotent replay, or an identical request's stored result"},
+                        409: {"model": Problem}, 413: {"model": Problem}})
+    def submit(body: SimulationRequest, response: Response, tenant_id: Tenant,
+               idempotency_key: IdempotencyKey = None) -> Job:
+        try:
+            sub = service.submit(tenant_id, body, idempotency_key)
+        except IdempotencyConflict as exc:
+            raise ProblemError(409, "idempotency-key-reused", str(exc)) from None
+        response.headers["Location"] = f"/v1/simulations/{sub.job.id}"
+        if not sub.created:
+            response.status_code = 200
+        if sub.replayed:
+            response.headers["Idempotent-Replayed"] = "true"
+        return Job.of(sub.job, deduplicated=sub.deduplicated)
+
+    @v1.get("/simulations", response_model=JobPage, summary="List the caller's jobs, newest first")
+    def list_jobs(tenant_id: Tenant,
+                  status: Annotated[Literal["queued", "running", "succeeded", "failed", "cancelled"] | None,
+                                    Query(description="Only jobs in this status")] = None,
+                  cursor: Annotated[str | None, Query(description="next_cursor of the previous page")] = None,
+                  limit: Annotated[int, Query(ge=1, le=100)] = 20) -> JobPage:
+        before = None if cursor is None else _decode_cursor(cursor)
+        jobs = store.list_jobs(tenant_id, status, before, limit + 1)
+        more = len(jobs) > limit
+        jobs = jobs[:limit]
+        return JobPage(items=[Job.of(j) for j in jobs], next_cursor=_encode_cursor(jobs[-1].seq) if more else None)
+
+    @v1.get("/simulations/{job_id}", response_model=Job, summary="Job status, progress and timestamps")
+    def get_job(job_id: str, tenant_id: Tenant) -> Job:
+        return Job.of(owned(tenant_id, job_id))
+
+    @v1.delete("/simulations/{job_id}", status_code=204, summary="Cancel a queued or running job, or delete a finished one",
+               responses={200: {"model": Job, "description": "Cancelled (queued job), or unchanged"},
+                          202: {"model": Job, "description": "Running job flagged; the worker stops at its next check"}})
+    def delete_job(job_id: str, tenant_id: Tenant) -> Response:
+        outcome = service.cancel_or_delete(tenant_id, job_id)
+        if outcome is None:
+            raise ProblemError(404, "not-found", f"no simulation {job_id}")
+        kind, job = outcome
+        if kind == "deleted":
+            return Response(status_code=204)
+        return JSONResponse(Job.of(job).model_dump(mode="json"), status_code=202 if kind == "cancelling" else 200)
+
+    @v1.get("/simulations/{job_id}/result", summary="The whole result document",
+            responses={200: {"model": SimulationResult}, 409: {"model": Problem}})
+    def get_result(job_id: str, tenant_id: Tenant) -> Response:
+        return Response(result_of(tenant_id, job_id), media_type="application/json")
+
+    @v1.get("/simulations/{job_id}/pressure-map", summary="Contact pressure on the unrolled handle",
+            responses={409: {"model": Problem}})
+    def get_pressure_map(job_id: str, tenant_id: Tenant) -> dict[str, Any]:
+        return section(tenant_id, job_id, "grip")["pressure_map"]
+
+    @v1.get("/simulations/{job_id}/transmissibility", summary="Transmissibility per output point (JSON or CSV)",
+            responses={200: {"content": {"application/json": {}, "text/csv": {}}}, 409: {"model": Problem}})
+    def get_transmissibility(job_id: str, tenant_id: Tenant, request: Request) -> Response:
+        harmonic = section(tenant_id, job_id, "harmonic")
+        if "text/csv" in request.headers.get("accept", ""):
+            return Response(_transmissibility_csv(harmonic), media_type="text/csv",
+                            headers={"Content-Disposition": f'attachment; filename="{job_id}-transmissibility.csv"'})
+        return JSONResponse(_transmissibility_json(harmonic))
+
+    @v1.get("/simulations/{job_id}/model.vtu", summary="The deformed model for ParaView (VTK XML unstructured grid)",
+            responses={200: {"content": {"application/octet-stream": {}}}, 409: {"model": Problem}})
+    def get_vtu(job_id: str, tenant_id: Tenant) -> Response:
+        result_of(tenant_id, job_id)
+        data = store.artifact(job_id, "model.vtu")
+        if data is None:
+            raise ProblemError(404, "not-found", f"job {job_id} has no model.vtu")
+        return Response(data, media_type="application/octet-stream",
+                        headers={"Content-Disposition": f'attachment; filename="{job_id}.vtu"'})
+
+    @v1.post("/batches", status_code=202, response_model=Batch, summary="Submit many simulations at once",
+             responses={200: {"model": Batch, "description": "Idempotent replay"}, 409: {"model": Problem},
+                        413: {"model": Problem}})
+    def submit_batch(body: BatchCreate, response: Response, tenant_id: Tenant,
+                     idempotency_key: IdempotencyKey = None) -> Batch:
+        try:
+            sub = service.submit_batch(tenant_id, body.requests, idempotency_key)
+        except IdempotencyConflict as exc:
+            raise ProblemError(409, "idempotency-key-reused", str(exc)) from None
+        response.headers["Location"] = f"/v1/batches/{sub.batch.id}"
+        if not sub.created:
+            response.status_code = 200
+        return Batch.of(sub.batch, [store.get_owned(tenant_id, j) for j in sub.batch.job_ids], sub.deduplicated)
+
+    @v1.get("/batches/{batch_id}", response_model=Batch, summary="A batch's jobs, reported together")
+    def get_batch(batch_id: str, tenant_id: Tenant) -> Batch:
+        batch = store.get_batch(batch_id)
+        if batch is None or batch.tenant != tenant_id:
+            raise ProblemError(404, "not-found", f"no batch {batch_id}")
+        return Batch.of(batch, [store.get_owned(tenant_id, j) for j in batch.job_ids])
+
+    @v1.get("/presets", response_model=Presets, summary="Postures, parameter sets and output points")
+    def presets(tenant_id: Tenant) -> Presets:
+        sets = [parameters.load_set(n) for n in parameters.available_sets()]
+        return Presets(model_version=MODEL_VERSION,
+                       postures=list(get_args(Posture.model_fields["preset"].annotation)),
+                       parameter_sets=[ParameterSetInfo(name=s.name, version=s.version, description=s.description)
+                                       for s in sets],
+                       output_points=list(OUTPUT_POINTS),
+                       mesh_resolutions=list(get_args(MeshSpec.model_fields["resolution"].annotation)),
+                       analyses=["grip", "harmonic"], max_frequencies=MAX_FREQUENCIES,
+                       max_batch_size=MAX_BATCH_SIZE)
+
+    @v1.post("/exposure", response_model=ExposureResult, summary="Daily exposure A(8) per ISO 5349-1 (synchronous)",
+             responses={200: {"content": {"application/json": {}, "text/csv": {}},
+                              "description": "The assessment; with Accept: text/csv the band tables"},
+                        413: {"model": Problem}})
+    def exposure(body: ExposureRequest, request: Request, tenant_id: Tenant) -> Response:
+        try:
+            result = assess(body)
+        except SolverError as exc:
+            raise ProblemError(422, exc.problem_type, exc.message, stage=exc.stage) from None
+        if "text/csv" in request.headers.get("accept", ""):
+            return Response(band_table_csv(result), media_type="text/csv",
+                            headers={"Content-Disposition": 'attachment; filename="exposure-bands.csv"'})
+        return Response(result.model_dump_json(), media_type="application/json")
+
+    app.include_router(v1)
+
+    @app.get("/healthz", response_model=Health, summary="The API process is up")
+    def healthz() -> Health:
+        return Health(status="ok")
+
+    @app.get("/readyz", response_model=Readiness, summary="Store and broker reachable, a worker alive",
+             responses={503: {"model": Problem}})
+    def readyz() -> Readiness:
+        checks: dict[str, str] = {}
+        for name, probe in (("store", store.ping), ("broker", lambda: broker_ping(celery))):
+            try:
+                probe()
+                checks[name] = "ok"
+            except Exception as exc:
+                checks[name] = f"unreachable: {type(exc).__name__}: {exc}"
+        workers = store.live_workers(time.time() - settings.heartbeat_ttl_s) if checks["store"] == "ok" else 0
+        if checks["store"] != "ok" or checks["broker"] != "ok" or workers == 0:
+            raise ProblemError(503, "not-ready", f"store {checks['store']}; broker {checks['broker']}; "
+                                                 f"{workers} live worker(s)", checks=checks, workers=workers)
+        return Readiness(status="ready", store=checks["store"], broker=checks["broker"], workers=workers)
+
+    app.state.settings, app.state.store = settings, store
+    return app

@@ -1,0 +1,112 @@
+"""Response and request bodies of the API (the simulation request itself is ``solver.request``)."""
+
+from __future__ import annotations
+
+from datetime import datetime, timezone
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from api.problems import job_problem
+from solver.request import SimulationRequest
+from worker.store import BatchRecord, JobRecord, JobStatus
+
+MAX_BATCH_SIZE = 100
+"""Most requests one batch may carry."""
+
+
+def _time(t: float | None) -> datetime | None:
+    return None if t is None else datetime.fromtimestamp(t, tz=timezone.utc)
+
+
+class Job(BaseModel):
+    """A simulation job: its state, progress while running, and where its results are."""
+
+    id: str
+    status: JobStatus
+    stage: str | None = Field(description="Solver stage while running: mesh, grip, linearise, harmonic, post")
+    fraction: float | None = Field(description="Fraction of the current stage done, 0..1")
+    attempts: int
+    cancel_requested: bool
+    created_at: datetime
+    updated_at: datetime
+    started_at: datetime | None
+    finished_at: datetime | None
+    error: dict[str, Any] | None = Field(description="RFC 9457 problem object when failed or cancelled")
+    model_version: str
+    batch_id: str | None
+    deduplicated: bool = Field(False, description="True when an identical earlier request's stored result answers this one")
+    request: SimulationRequest
+    links: dict[str, str]
+
+    @classmethod
+    def of(cls, job: JobRecord, deduplicated: bool = False) -> "Job":
+        base = f"/v1/simulations/{job.id}"
+        links = {"self": base}
+        if job.status == "succeeded":
+            links.update(result=f"{base}/result", pressure_map=f"{base}/pressure-map",
+                         transmissibility=f"{base}/transmissibility", model_vtu=f"{base}/model.vtu")
+        return cls(id=job.id, status=job.status, stage=job.stage, fraction=job.fraction, attempts=job.attempts,
+                   cancel_requested=job.cancel_requested, created_at=_time(job.created_at),
+                   updated_at=_time(job.updated_at), started_at=_time(job.started_at),
+                   finished_at=_time(job.finished_at), error=None if job.error is None else job_problem(job.error),
+                   model_version=job.model_version, batch_id=job.batch_id, deduplicated=deduplicated,
+                   request=SimulationRequest.model_validate(job.request), links=links)
+
+
+class JobPage(BaseModel):
+    items: list[Job]
+    next_cursor: str | None = Field(description="Pass as ?cursor= for the next (older) page; null on the last")
+
+
+class BatchCreate(BaseModel):
+    """Many simulation requests submitted together (a grip-force sweep, say)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    requests: list[SimulationRequest] = Field(min_length=1, max_length=MAX_BATCH_SIZE)
+
+
+class Batch(BaseModel):
+    id: str
+    created_at: datetime
+    status: Literal["in_progress", "completed"] = Field(description="completed when every job has finished")
+    counts: dict[str, int] = Field(description="Jobs per status; 'deleted' counts jobs removed since")
+    jobs: list[Job]
+
+    @classmethod
+    def of(cls, batch: BatchRecord, jobs: list[JobRecord | None], deduplicated: frozenset[str] = frozenset()) -> "Batch":
+        counts = {s: 0 for s in ("queued", "running", "succeeded", "failed", "cancelled", "deleted")}
+        for job in jobs:
+            counts["deleted" if job is None else job.status] += 1
+        done = counts["queued"] == 0 and counts["running"] == 0
+        return cls(id=batch.id, created_at=_time(batch.created_at), status="completed" if done else "in_progress",
+                   counts=counts, jobs=[Job.of(j, j.id in deduplicated) for j in jobs if j is not None])
+
+
+class ParameterSetInfo(BaseModel):
+    name: str
+    version: str
+    description: str
+
+
+class Presets(BaseModel):
+    model_version: str
+    postures: list[str]
+    parameter_sets: list[ParameterSetInfo]
+    output_points: list[str]
+    mesh_resolutions: list[str]
+    analyses: list[str]
+    max_frequencies: int
+    max_batch_size: int
+
+
+class Health(BaseModel):
+    status: Literal["ok"]
+
+
+class Readiness(BaseModel):
+    status: Literal["ready"]
+    store: str
+    broker: str
+    workers: int = Field(description="Workers whose heartbeat is recent")

@@ -1,0 +1,106 @@
+"""Benchmark of the grip step per mesh resolution, and of linear solvers on its tangent.
+
+    .venv/bin/python bench/bench_grip.py [coarse default fine]
+
+Each resolution runs in its own process so peak memory (max RSS) is per resolution. Prints a
+Markdown table to paste into docs/benchmarks.md with the machine and date.
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import resource
+import subprocess
+import sys
+import time
+from datetime import date
+
+import numpy as np
+import scipy.sparse.linalg as spla
+
+
+def _one(resolution: str) -> dict:
+    from solver.grip import GripSolver
+    from solver.mesh import build_mesh
+    from solver.request import SimulationRequest
+    from solver.system import HandArmSystem
+
+    req = SimulationRequest.model_validate({"grip_force_n": 30, "mesh": {"resolution": resolution}})
+    t0 = time.perf_counter()
+    mesh = build_mesh(req.hand, req.handle, req.posture, resolution)
+    t_mesh = time.perf_counter() - t0
+    system = HandArmSystem(mesh, req.parameters())
+    t1 = time.perf_counter()
+    state = GripSolver(system, 30.0).run()
+    t_grip = time.perf_counter() - t1
+    solvers = _linear_solvers(state.evaluation.tangent)
+    return {"resolution": resolution, "nodes": len(mesh.nodes), "tets": len(mesh.tets), "dofs": system.n_dof,
+            "mesh_s": t_mesh, "grip_s": t_grip, "newton_iterations": state.iterations,
+            "max_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, "solvers": solvers}
+
+
+def _timed(fn) -> float:
+    t0 = time.perf_counter()
+    fn()
+    return time.perf_counter() - t0
+
+
+def _linear_solvers(K) -> dict[str, float]:
+    """Seconds for one factorise-and-solve of the converged grip tangent, per candidate."""
+    b = np.ones(K.shape[0])
+    Kc = K.tocsc()
+    out = {
+        "superlu_mmd_at_plus_a": _timed(lambda: spla.splu(Kc, permc_spec="MMD_AT_PLUS_A").solve(b)),
+        "superlu_colamd": _timed(lambda: spla.splu(Kc, permc_spec="COLAMD").solve(b)),
+    }
+    try:
+        import pypardiso
+        out["pardiso"] = _timed(lambda: pypardiso.spsolve(K.tocsr(), b))
+    except ImportError:
+        out["pardiso"] = float("nan")
+    try:
+        from sksparse.cholmod import cholesky
+        sym = (0.5 * (Kc + Kc.T)).tocsc()
+        out["cholmod_symmetric_part"] = _timed(lambda: cholesky(sym)(b))
+    except ImportError:
+        out["cholmod_symmetric_part"] = float("nan")
+
+    def gmres_ilu():
+        ilu = spla.spilu(Kc, drop_tol=1e-5, fill_factor=20)
+        x, info = spla.gmres(K, b, M=spla.LinearOperator(K.shape, ilu.solve), rtol=1e-10, maxiter=500)
+        if info != 0:
+            raise RuntimeError("gmres did not converge")
+    try:
+        out["gmres_ilu"] = _timed(gmres_ilu)
+    except Exception:
+        out["gmres_ilu"] = float("nan")
+    return out
+
+
+def main(argv: list[str]) -> None:
+    if argv[:1] == ["--one"]:
+        print(json.dumps(_one(argv[1])))
+        return
+    rows = []
+    for res in argv or ["coarse", "default"]:
+        out = subprocess.run([sys.executable, __file__, "--one", res], capture_output=True, text=True, check=True)
+        rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
+    print(f"machine: {platform.node()} {platform.processor() or platform.machine()}, "
+          f"{__import__('os').cpu_count()} cores; date {date.today()}\n")
+    print("| resolution | nodes | tets | dofs | mesh s | grip s | Newton its | max RSS MB |")
+    print("|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['resolution']} | {r['nodes']} | {r['tets']} | {r['dofs']} | {r['mesh_s']:.1f} | "
+              f"{r['grip_s']:.1f} | {r['newton_iterations']} | {r['max_rss_mb']:.0f} |")
+    names = list(rows[0]["solvers"])
+    print("\nOne factorise-and-solve of the converged grip tangent, seconds:\n")
+    print("| resolution | " + " | ".join(names) + " |")
+    print("|---|" + "---|" * len(names))
+    for r in rows:
+        print(f"| {r['resolution']} | " + " | ".join(f"{r['solvers'][n]:.2f}" for n in names) + " |")
+
+
+if __name__ == "__main__":
+    sys.path.insert(0, str(__import__("pathlib").Path(__file__).resolve().parent.parent))
+    main(sys.argv[1:])

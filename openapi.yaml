@@ -1,0 +1,1991 @@
+openapi: 3.1.0
+info:
+  title: havsim
+  description: 'Hand-arm vibration simulation service: submit a simulation request, poll the job, fetch
+    the result document, pressure map, transmissibility and VTU model.'
+  version: 0.1.0
+paths:
+  /v1/simulations:
+    post:
+      summary: Submit a simulation
+      operationId: submit_v1_simulations_post
+      security:
+      - HTTPBearer: []
+      parameters:
+      - name: Idempotency-Key
+        in: header
+        required: false
+        schema:
+          anyOf:
+          - type: string
+            minLength: 1
+            maxLength: 200
+          - type: 'null'
+          description: Retries with the same key return the same job
+          title: Idempotency-Key
+        description: Retries with the same key return the same job
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/SimulationRequest'
+      responses:
+        '202':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Job'
+        '401':
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Unauthorized
+        '404':
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Not Found
+        '422':
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Unprocessable Entity
+        '200':
+          description: Idempotent replay, or an identical request's stored result
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Job'
+        '409':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Conflict
+        '413':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Request Entity Too Large
+    get:
+      summary: List the caller's jobs, newest first
+      operationId: list_jobs_v1_simulations_get
+      security:
+      - HTTPBearer: []
+      parameters:
+      - name: status
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - enum:
+            - queued
+            - running
+            - succeeded
+            - failed
+            - cancelled
+            type: string
+          - type: 'null'
+          description: Only jobs in this status
+          title: Status
+        description: Only jobs in this status
+      - name: cursor
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: string
+          - type: 'null'
+          description: next_cursor of the previous page
+          title: Cursor
+        description: next_cursor of the previous page
+      - name: limit
+        in: query
+        required: false
+        schema:
+          type: integer
+          maximum: 100
+          minimum: 1
+          default: 20
+          title: Limit
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/JobPage'
+        '401':
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Unauthorized
+        '404':
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Not Found
+        '422':
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Unprocessable Entity
+  /v1/simulations/{job_id}:
+    get:
+      summary: Job status, progress and timestamps
+      operationId: get_job_v1_simulations__job_id__get
+      security:
+      - HTTPBearer: []
+      parameters:
+      - name: job_id
+        in: path
+        required: true
+        schema:
+          type: string
+          title: Job Id
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Job'
+        '401':
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Unauthorized
+        '404':
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Not Found
+        '422':
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Unprocessable Entity
+    delete:
+      summary: Cancel a queued or running job, or delete a finished one
+      operationId: delete_job_v1_simulations__job_id__delete
+      security:
+      - HTTPBearer: []
+      parameters:
+      - name: job_id
+        in: path
+        required: true
+        schema:
+          type: string
+          title: Job Id
+      responses:
+        '204':
+          description: Successful Response
+        '401':
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Unauthorized
+        '404':
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Not Found
+        '422':
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Unprocessable Entity
+        '200':
+          description: Cancelled (queued job), or unchanged
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Job'
+        '202':
+          description: Running job flagged; the worker stops at its next check
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Job'
+  /v1/simulations/{job_id}/result:
+    get:
+      summary: The whole result document
+      operationId: get_result_v1_simulations__job_id__result_get
+      security:
+      - HTTPBearer: []
+      parameters:
+      - name: job_id
+        in: path
+        required: true
+        schema:
+          type: string
+          title: Job Id
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/SimulationResult'
+        '401':
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Unauthorized
+        '404':
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Not Found
+        '422':
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Unprocessable Entity
+        '409':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Conflict
+  /v1/simulations/{job_id}/pressure-map:
+    get:
+      summary: Contact pressure on the unrolled handle
+      operationId: get_pressure_map_v1_simulations__job_id__pressure_map_get
+      security:
+      - HTTPBearer: []
+      parameters:
+      - name: job_id
+        in: path
+        required: true
+        schema:
+          type: string
+          title: Job Id
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                type: object
+                additionalProperties: true
+                title: Response Get Pressure Map V1 Simulations  Job Id  Pressure Map Get
+        '401':
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Unauthorized
+        '404':
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Not Found
+        '422':
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Unprocessable Entity
+        '409':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Conflict
+  /v1/simulations/{job_id}/transmissibility:
+    get:
+      summary: Transmissibility per output point (JSON or CSV)
+      operationId: get_transmissibility_v1_simulations__job_id__transmissibility_get
+      security:
+      - HTTPBearer: []
+      parameters:
+      - name: job_id
+        in: path
+        required: true
+        schema:
+          type: string
+          title: Job Id
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema: {}
+            text/csv: {}
+        '401':
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Unauthorized
+        '404':
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Not Found
+        '422':
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Unprocessable Entity
+        '409':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Conflict
+  /v1/simulations/{job_id}/model.vtu:
+    get:
+      summary: The deformed model for ParaView (VTK XML unstructured grid)
+      operationId: get_vtu_v1_simulations__job_id__model_vtu_get
+      security:
+      - HTTPBearer: []
+      parameters:
+      - name: job_id
+        in: path
+        required: true
+        schema:
+          type: string
+          title: Job Id
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema: {}
+            application/octet-stream: {}
+        '401':
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Unauthorized
+        '404':
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Not Found
+        '422':
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Unprocessable Entity
+        '409':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Conflict
+  /v1/batches:
+    post:
+      summary: Submit many simulations at once
+      operationId: submit_batch_v1_batches_post
+      security:
+      - HTTPBearer: []
+      parameters:
+      - name: Idempotency-Key
+        in: header
+        required: false
+        schema:
+          anyOf:
+          - type: string
+            minLength: 1
+            maxLength: 200
+          - type: 'null'
+          description: Retries with the same key return the same job
+          title: Idempotency-Key
+        description: Retries with the same key return the same job
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/BatchCreate'
+      responses:
+        '202':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Batch'
+        '401':
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Unauthorized
+        '404':
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Not Found
+        '422':
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Unprocessable Entity
+        '200':
+          description: Idempotent replay
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Batch'
+        '409':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Conflict
+        '413':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Request Entity Too Large
+  /v1/batches/{batch_id}:
+    get:
+      summary: A batch's jobs, reported together
+      operationId: get_batch_v1_batches__batch_id__get
+      security:
+      - HTTPBearer: []
+      parameters:
+      - name: batch_id
+        in: path
+        required: true
+        schema:
+          type: string
+          title: Batch Id
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Batch'
+        '401':
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Unauthorized
+        '404':
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Not Found
+        '422':
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Unprocessable Entity
+  /v1/presets:
+    get:
+      summary: Postures, parameter sets and output points
+      operationId: presets_v1_presets_get
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Presets'
+        '401':
+          description: Unauthorized
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '404':
+          description: Not Found
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '422':
+          description: Unprocessable Entity
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+      security:
+      - HTTPBearer: []
+  /v1/exposure:
+    post:
+      summary: Daily exposure A(8) per ISO 5349-1 (synchronous)
+      operationId: exposure_v1_exposure_post
+      requestBody:
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/ExposureRequest'
+        required: true
+      responses:
+        '200':
+          description: 'The assessment; with Accept: text/csv the band tables'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ExposureResult'
+            text/csv: {}
+        '401':
+          description: Unauthorized
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '404':
+          description: Not Found
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '422':
+          description: Unprocessable Entity
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '413':
+          description: Request Entity Too Large
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+      security:
+      - HTTPBearer: []
+  /healthz:
+    get:
+      summary: The API process is up
+      operationId: healthz_healthz_get
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Health'
+  /readyz:
+    get:
+      summary: Store and broker reachable, a worker alive
+      operationId: readyz_readyz_get
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Readiness'
+        '503':
+          description: Service Unavailable
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+components:
+  schemas:
+    BandTable:
+      properties:
+        nominal_hz:
+          items:
+            type: number
+          type: array
+          title: Nominal Hz
+        exact_centre_hz:
+          items:
+            type: number
+          type: array
+          title: Exact Centre Hz
+        wh_factor:
+          items:
+            type: number
+          type: array
+          title: Wh Factor
+          description: '|Wh| at the exact centre (ISO 8041-1 Annex B)'
+        unweighted_x_m_s2:
+          items:
+            type: number
+          type: array
+          title: Unweighted X M S2
+        unweighted_y_m_s2:
+          items:
+            type: number
+          type: array
+          title: Unweighted Y M S2
+        unweighted_z_m_s2:
+          items:
+            type: number
+          type: array
+          title: Unweighted Z M S2
+        weighted_x_m_s2:
+          items:
+            type: number
+          type: array
+          title: Weighted X M S2
+        weighted_y_m_s2:
+          items:
+            type: number
+          type: array
+          title: Weighted Y M S2
+        weighted_z_m_s2:
+          items:
+            type: number
+          type: array
+          title: Weighted Z M S2
+      additionalProperties: false
+      type: object
+      required:
+      - nominal_hz
+      - exact_centre_hz
+      - wh_factor
+      - unweighted_x_m_s2
+      - unweighted_y_m_s2
+      - unweighted_z_m_s2
+      - weighted_x_m_s2
+      - weighted_y_m_s2
+      - weighted_z_m_s2
+      title: BandTable
+      description: The bands behind a task's figures, in handle (basicentric) axes, r.m.s. m/s^2.
+    Batch:
+      properties:
+        id:
+          type: string
+          title: Id
+        created_at:
+          type: string
+          format: date-time
+          title: Created At
+        status:
+          type: string
+          enum:
+          - in_progress
+          - completed
+          title: Status
+          description: completed when every job has finished
+        counts:
+          additionalProperties:
+            type: integer
+          type: object
+          title: Counts
+          description: Jobs per status; 'deleted' counts jobs removed since
+        jobs:
+          items:
+            $ref: '#/components/schemas/Job'
+          type: array
+          title: Jobs
+      type: object
+      required:
+      - id
+      - created_at
+      - status
+      - counts
+      - jobs
+      title: Batch
+    BatchCreate:
+      properties:
+        requests:
+          items:
+            $ref: '#/components/schemas/SimulationRequest'
+          type: array
+          maxItems: 100
+          minItems: 1
+          title: Requests
+      additionalProperties: false
+      type: object
+      required:
+      - requests
+      title: BatchCreate
+      description: Many simulation requests submitted together (a grip-force sweep, say).
+    EulerAnglesDeg:
+      properties:
+        alpha:
+          type: number
+          maximum: 180.0
+          minimum: -180.0
+          title: Alpha
+          default: 0.0
+        beta:
+          type: number
+          maximum: 180.0
+          minimum: -180.0
+          title: Beta
+          default: 0.0
+        gamma:
+          type: number
+          maximum: 180.0
+          minimum: -180.0
+          title: Gamma
+          default: 0.0
+      additionalProperties: false
+      type: object
+      title: EulerAnglesDeg
+      description: 'Sensor orientation, Eq. (4): R = Rx(alpha) Ry(beta) Rz(gamma), degrees.'
+    ExposureRequest:
+      properties:
+        tasks:
+          items:
+            $ref: '#/components/schemas/Task'
+          type: array
+          maxItems: 50
+          minItems: 1
+          title: Tasks
+      additionalProperties: false
+      type: object
+      required:
+      - tasks
+      title: ExposureRequest
+      description: A working day of hand-arm vibration exposure.
+    ExposureResult:
+      properties:
+        standard:
+          type: string
+          title: Standard
+          default: ISO 5349-1:2001 quantities (Wh per ISO 8041-1:2017 Table 3); action and limit values
+            of Directive 2002/44/EC
+        tasks:
+          items:
+            $ref: '#/components/schemas/TaskResult'
+          type: array
+          title: Tasks
+        total_duration_h:
+          type: number
+          title: Total Duration H
+        a8_m_s2:
+          type: number
+          title: A8 M S2
+          description: Daily exposure A(8) = sqrt(sum a_hv,i^2 T_i / 8 h), ISO 5349-1 Eq. (3)
+        action_value_m_s2:
+          type: number
+          title: Action Value M S2
+          default: 2.5
+        limit_value_m_s2:
+          type: number
+          title: Limit Value M S2
+          default: 5.0
+        assessment:
+          type: string
+          enum:
+          - below action value
+          - at or above action value
+          - above limit value
+          title: Assessment
+        vwf_years_to_10_percent:
+          anyOf:
+          - type: number
+          - type: 'null'
+          title: Vwf Years To 10 Percent
+          description: 'ISO 5349-1 Annex C Eq. (C.1): D_y = 31.8 A(8)^-1.06 years of exposure to 10 %
+            prevalence of vibration white finger; null if A(8) = 0'
+        notes:
+          items:
+            type: string
+          type: array
+          title: Notes
+      additionalProperties: false
+      type: object
+      required:
+      - tasks
+      - total_duration_h
+      - a8_m_s2
+      - assessment
+      - vwf_years_to_10_percent
+      - notes
+      title: ExposureResult
+      description: Daily exposure A(8) and its parts; the figures are ISO 5349-1 quantities.
+    FieldError:
+      properties:
+        field:
+          type: string
+          title: Field
+          description: Dotted path of the offending field, e.g. harmonic.frequencies_hz
+        loc:
+          items:
+            anyOf:
+            - type: string
+            - type: integer
+          type: array
+          title: Loc
+        message:
+          type: string
+          title: Message
+        error_type:
+          type: string
+          title: Error Type
+        bound:
+          anyOf:
+          - additionalProperties: true
+            type: object
+          - type: 'null'
+          title: Bound
+          description: 'The violated constraint, e.g. {''gt'': 0.0}'
+      type: object
+      required:
+      - field
+      - loc
+      - message
+      - error_type
+      title: FieldError
+    FingerContact:
+      properties:
+        contact_force_n:
+          type: number
+          title: Contact Force N
+          description: Total normal contact force on the handle
+        max_pressure_kpa:
+          type: number
+          title: Max Pressure Kpa
+        contact_area_mm2:
+          type: number
+          title: Contact Area Mm2
+        joint_moments_n_m:
+          anyOf:
+          - $ref: '#/components/schemas/JointMoments'
+          - type: 'null'
+          description: Four fingers only
+      additionalProperties: false
+      type: object
+      required:
+      - contact_force_n
+      - max_pressure_kpa
+      - contact_area_mm2
+      title: FingerContact
+    GripResult:
+      properties:
+        converged:
+          type: boolean
+          title: Converged
+        grip_force_n:
+          type: number
+          title: Grip Force N
+          description: Achieved total normal contact force of the four fingers
+        requested_grip_force_n:
+          type: number
+          title: Requested Grip Force N
+        fingers:
+          additionalProperties:
+            $ref: '#/components/schemas/FingerContact'
+          type: object
+          title: Fingers
+          description: thumb, index, middle, ring, little, palm
+        pressure_map:
+          $ref: '#/components/schemas/PressureMap'
+        peak_log_strain:
+          additionalProperties:
+            type: number
+          type: object
+          title: Peak Log Strain
+          description: Peak principal logarithmic strain per region
+        newton_iterations:
+          type: integer
+          title: Newton Iterations
+        load_steps:
+          items:
+            $ref: '#/components/schemas/StepLog'
+          type: array
+          title: Load Steps
+        convergence_criteria:
+          additionalProperties:
+            type: number
+          type: object
+          title: Convergence Criteria
+      additionalProperties: false
+      type: object
+      required:
+      - converged
+      - grip_force_n
+      - requested_grip_force_n
+      - fingers
+      - pressure_map
+      - peak_log_strain
+      - newton_iterations
+      - load_steps
+      - convergence_criteria
+      title: GripResult
+    HandSize:
+      properties:
+        hand_length_mm:
+          type: number
+          maximum: 225.0
+          minimum: 160.0
+          title: Hand Length Mm
+          default: 193.3
+        hand_breadth_mm:
+          type: number
+          maximum: 105.0
+          minimum: 70.0
+          title: Hand Breadth Mm
+          default: 88.3
+      additionalProperties: false
+      type: object
+      title: HandSize
+      description: Hand anthropometry; defaults are the ANSUR II (2012) adult male means (MODEL.md appendix).
+    Handle:
+      properties:
+        diameter_mm:
+          type: number
+          maximum: 60.0
+          minimum: 25.0
+          title: Diameter Mm
+          description: 'Handle diameter (ISO 10819: 40 mm)'
+          default: 40.0
+        length_mm:
+          type: number
+          maximum: 300.0
+          minimum: 100.0
+          title: Length Mm
+          description: 'Handle length (ISO 10819: 150 mm)'
+          default: 150.0
+      additionalProperties: false
+      type: object
+      title: Handle
+      description: Cylindrical handle, both ends fixed (rigid analytic cylinder, MODEL.md 1).
+    Harmonic:
+      properties:
+        acceleration_m_s2:
+          type: number
+          maximum: 500.0
+          exclusiveMinimum: 0.0
+          title: Acceleration M S2
+          description: Base acceleration per axis
+          default: 16.0
+        frequencies_hz:
+          anyOf:
+          - items:
+              type: number
+            type: array
+            maxItems: 2000
+            minItems: 1
+          - type: 'null'
+          title: Frequencies Hz
+          description: 'Default: 1 to 500 Hz in 1 Hz steps'
+        method:
+          type: string
+          enum:
+          - reduced
+          - direct
+          title: Method
+          default: reduced
+        measured_spectrum:
+          anyOf:
+          - $ref: '#/components/schemas/MeasuredSpectrum'
+          - type: 'null'
+        output_points:
+          items:
+            type: string
+          type: array
+          title: Output Points
+      additionalProperties: false
+      type: object
+      title: Harmonic
+      description: Steady-state harmonic step about the gripped state (MODEL.md 4.2).
+    HarmonicPoint:
+      properties:
+        landmark:
+          type: string
+          title: Landmark
+        position_mm:
+          items:
+            type: number
+          type: array
+          title: Position Mm
+        transmissibility:
+          $ref: '#/components/schemas/PointTransmissibility'
+          description: Same-axis magnitudes |A_i|/|A_h| (Eq. 3) and rss
+        phase_deg:
+          $ref: '#/components/schemas/PointTransmissibility'
+          description: Same-axis phases; rss entry is 0
+        transfer_real:
+          items:
+            items:
+              items:
+                type: number
+              type: array
+            type: array
+          type: array
+          title: Transfer Real
+          description: '[frequency][response axis][excitation axis]'
+        transfer_imag:
+          items:
+            items:
+              items:
+                type: number
+              type: array
+            type: array
+          type: array
+          title: Transfer Imag
+      additionalProperties: false
+      type: object
+      required:
+      - landmark
+      - position_mm
+      - transmissibility
+      - phase_deg
+      - transfer_real
+      - transfer_imag
+      title: HarmonicPoint
+    HarmonicResult:
+      properties:
+        frequencies_hz:
+          items:
+            type: number
+          type: array
+          title: Frequencies Hz
+        acceleration_m_s2:
+          type: number
+          title: Acceleration M S2
+        points:
+          additionalProperties:
+            $ref: '#/components/schemas/HarmonicPoint'
+          type: object
+          title: Points
+        accuracy:
+          $ref: '#/components/schemas/SweepAccuracy'
+        measured:
+          anyOf:
+          - $ref: '#/components/schemas/MeasuredResponse'
+          - type: 'null'
+      additionalProperties: false
+      type: object
+      required:
+      - frequencies_hz
+      - acceleration_m_s2
+      - points
+      - accuracy
+      title: HarmonicResult
+    Health:
+      properties:
+        status:
+          type: string
+          const: ok
+          title: Status
+      type: object
+      required:
+      - status
+      title: Health
+    Job:
+      properties:
+        id:
+          type: string
+          title: Id
+        status:
+          type: string
+          enum:
+          - queued
+          - running
+          - succeeded
+          - failed
+          - cancelled
+          title: Status
+        stage:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Stage
+          description: 'Solver stage while running: mesh, grip, linearise, harmonic, post'
+        fraction:
+          anyOf:
+          - type: number
+          - type: 'null'
+          title: Fraction
+          description: Fraction of the current stage done, 0..1
+        attempts:
+          type: integer
+          title: Attempts
+        cancel_requested:
+          type: boolean
+          title: Cancel Requested
+        created_at:
+          type: string
+          format: date-time
+          title: Created At
+        updated_at:
+          type: string
+          format: date-time
+          title: Updated At
+        started_at:
+          anyOf:
+          - type: string
+            format: date-time
+          - type: 'null'
+          title: Started At
+        finished_at:
+          anyOf:
+          - type: string
+            format: date-time
+          - type: 'null'
+          title: Finished At
+        error:
+          anyOf:
+          - additionalProperties: true
+            type: object
+          - type: 'null'
+          title: Error
+          description: RFC 9457 problem object when failed or cancelled
+        model_version:
+          type: string
+          title: Model Version
+        batch_id:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Batch Id
+        deduplicated:
+          type: boolean
+          title: Deduplicated
+          description: True when an identical earlier request's stored result answers this one
+          default: false
+        request:
+          $ref: '#/components/schemas/SimulationRequest'
+        links:
+          additionalProperties:
+            type: string
+          type: object
+          title: Links
+      type: object
+      required:
+      - id
+      - status
+      - stage
+      - fraction
+      - attempts
+      - cancel_requested
+      - created_at
+      - updated_at
+      - started_at
+      - finished_at
+      - error
+      - model_version
+      - batch_id
+      - request
+      - links
+      title: Job
+      description: 'A simulation job: its state, progress while running, and where its results are.'
+    JobPage:
+      properties:
+        items:
+          items:
+            $ref: '#/components/schemas/Job'
+          type: array
+          title: Items
+        next_cursor:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Next Cursor
+          description: Pass as ?cursor= for the next (older) page; null on the last
+      type: object
+      required:
+      - items
+      - next_cursor
+      title: JobPage
+    JointMoments:
+      properties:
+        dip:
+          type: number
+          title: Dip
+        pip:
+          type: number
+          title: Pip
+        mcp:
+          type: number
+          title: Mcp
+      additionalProperties: false
+      type: object
+      required:
+      - dip
+      - pip
+      - mcp
+      title: JointMoments
+      description: Flexion moments that force control applied at one finger's joints (MODEL.md 4.1).
+    Materials:
+      properties:
+        parameter_set:
+          type: string
+          title: Parameter Set
+          description: Name of a shipped parameter set
+          default: wang2022
+        overrides:
+          additionalProperties:
+            type: number
+          type: object
+          title: Overrides
+      additionalProperties: false
+      type: object
+      title: Materials
+      description: A named parameter set (Table 2) with per-parameter overrides in the set's own units.
+    MeasuredResponse:
+      properties:
+        frequencies_hz:
+          items:
+            type: number
+          type: array
+          title: Frequencies Hz
+        excitation_m_s2:
+          additionalProperties:
+            items:
+              type: number
+            type: array
+          type: object
+          title: Excitation M S2
+        points:
+          additionalProperties:
+            additionalProperties:
+              items:
+                type: number
+              type: array
+            type: object
+          type: object
+          title: Points
+          description: point -> x, y, z, rss acceleration m/s^2
+      additionalProperties: false
+      type: object
+      required:
+      - frequencies_hz
+      - excitation_m_s2
+      - points
+      title: MeasuredResponse
+      description: Response to a measured handle spectrum (in model axes, Eq. (4)), per point.
+    MeasuredSpectrum:
+      properties:
+        frequencies_hz:
+          items:
+            type: number
+          type: array
+          maxItems: 2000
+          minItems: 1
+          title: Frequencies Hz
+        x_m_s2:
+          items:
+            type: number
+          type: array
+          title: X M S2
+        y_m_s2:
+          items:
+            type: number
+          type: array
+          title: Y M S2
+        z_m_s2:
+          items:
+            type: number
+          type: array
+          title: Z M S2
+        sensor_euler_deg:
+          $ref: '#/components/schemas/EulerAnglesDeg'
+      additionalProperties: false
+      type: object
+      required:
+      - frequencies_hz
+      - x_m_s2
+      - y_m_s2
+      - z_m_s2
+      title: MeasuredSpectrum
+      description: Handle acceleration spectrum as measured by a tri-axial sensor, in sensor axes.
+    MeshSpec:
+      properties:
+        resolution:
+          type: string
+          enum:
+          - coarse
+          - default
+          - fine
+          title: Resolution
+          default: default
+      additionalProperties: false
+      type: object
+      title: MeshSpec
+    ParameterSetInfo:
+      properties:
+        name:
+          type: string
+          title: Name
+        version:
+          type: string
+          title: Version
+        description:
+          type: string
+          title: Description
+      type: object
+      required:
+      - name
+      - version
+      - description
+      title: ParameterSetInfo
+    PointTransmissibility:
+      properties:
+        x:
+          items:
+            type: number
+          type: array
+          title: X
+        y:
+          items:
+            type: number
+          type: array
+          title: Y
+        z:
+          items:
+            type: number
+          type: array
+          title: Z
+        rss:
+          items:
+            type: number
+          type: array
+          title: Rss
+      additionalProperties: false
+      type: object
+      required:
+      - x
+      - y
+      - z
+      - rss
+      title: PointTransmissibility
+    Posture:
+      properties:
+        preset:
+          type: string
+          const: iso10819
+          title: Preset
+          default: iso10819
+        elbow_flexion_deg:
+          type: number
+          maximum: 120.0
+          minimum: 60.0
+          title: Elbow Flexion Deg
+          default: 90.0
+        wrist_flexion_deg:
+          type: number
+          maximum: 30.0
+          minimum: -30.0
+          title: Wrist Flexion Deg
+          description: + = palmar flexion
+          default: 0.0
+        wrist_deviation_deg:
+          type: number
+          maximum: 20.0
+          minimum: -20.0
+          title: Wrist Deviation Deg
+          description: + = ulnar deviation
+          default: 0.0
+        shoulder_abduction_deg:
+          type: number
+          maximum: 45.0
+          minimum: 0.0
+          title: Shoulder Abduction Deg
+          default: 0.0
+      additionalProperties: false
+      type: object
+      title: Posture
+      description: 'Arm posture. ``iso10819``: elbow 90 deg, forearm perpendicular to the handle, wrist
+
+        neutral, upper arm hanging. The finger joint angles follow from wrapping the handle.'
+    Presets:
+      properties:
+        model_version:
+          type: string
+          title: Model Version
+        postures:
+          items:
+            type: string
+          type: array
+          title: Postures
+        parameter_sets:
+          items:
+            $ref: '#/components/schemas/ParameterSetInfo'
+          type: array
+          title: Parameter Sets
+        output_points:
+          items:
+            type: string
+          type: array
+          title: Output Points
+        mesh_resolutions:
+          items:
+            type: string
+          type: array
+          title: Mesh Resolutions
+        analyses:
+          items:
+            type: string
+          type: array
+          title: Analyses
+        max_frequencies:
+          type: integer
+          title: Max Frequencies
+        max_batch_size:
+          type: integer
+          title: Max Batch Size
+      type: object
+      required:
+      - model_version
+      - postures
+      - parameter_sets
+      - output_points
+      - mesh_resolutions
+      - analyses
+      - max_frequencies
+      - max_batch_size
+      title: Presets
+    PressureMap:
+      properties:
+        theta_deg:
+          items:
+            type: number
+          type: array
+          title: Theta Deg
+        y_mm:
+          items:
+            type: number
+          type: array
+          title: Y Mm
+        pressure_kpa:
+          items:
+            items:
+              type: number
+            type: array
+          type: array
+          title: Pressure Kpa
+      additionalProperties: false
+      type: object
+      required:
+      - theta_deg
+      - y_mm
+      - pressure_kpa
+      title: PressureMap
+      description: 'Contact pressure on the unrolled handle surface: rows are y_mm, columns theta_deg.'
+    Problem:
+      properties:
+        type:
+          type: string
+          title: Type
+        title:
+          type: string
+          title: Title
+        status:
+          type: integer
+          title: Status
+        detail:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Detail
+        instance:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Instance
+        errors:
+          anyOf:
+          - items:
+              $ref: '#/components/schemas/FieldError'
+            type: array
+          - type: 'null'
+          title: Errors
+      additionalProperties: true
+      type: object
+      required:
+      - type
+      - title
+      - status
+      title: Problem
+      description: RFC 9457 problem details; extension members allowed.
+    Provenance:
+      properties:
+        model_version:
+          type: string
+          title: Model Version
+        parameter_set:
+          type: string
+          title: Parameter Set
+        parameter_set_version:
+          type: string
+          title: Parameter Set Version
+        parameters:
+          additionalProperties:
+            type: number
+          type: object
+          title: Parameters
+        mesh_resolution:
+          type: string
+          title: Mesh Resolution
+        node_count:
+          type: integer
+          title: Node Count
+        element_count:
+          type: integer
+          title: Element Count
+        dof_count:
+          type: integer
+          title: Dof Count
+        timings_s:
+          additionalProperties:
+            type: number
+          type: object
+          title: Timings S
+      additionalProperties: false
+      type: object
+      required:
+      - model_version
+      - parameter_set
+      - parameter_set_version
+      - parameters
+      - mesh_resolution
+      - node_count
+      - element_count
+      - dof_count
+      - timings_s
+      title: Provenance
+    Readiness:
+      properties:
+        status:
+          type: string
+          const: ready
+          title: Status
+        store:
+          type: string
+          title: Store
+        broker:
+          type: string
+          title: Broker
+        workers:
+          type: integer
+          title: Workers
+          description: Workers whose heartbeat is recent
+      type: object
+      required:
+      - status
+      - store
+      - broker
+      - workers
+      title: Readiness
+    SimulationRequest:
+      properties:
+        grip_force_n:
+          type: number
+          maximum: 200.0
+          exclusiveMinimum: 0.0
+          title: Grip Force N
+          description: Requested total finger grip force
+        handle:
+          $ref: '#/components/schemas/Handle'
+        hand:
+          $ref: '#/components/schemas/HandSize'
+        posture:
+          $ref: '#/components/schemas/Posture'
+        materials:
+          $ref: '#/components/schemas/Materials'
+        mesh:
+          $ref: '#/components/schemas/MeshSpec'
+        analyses:
+          items:
+            type: string
+            enum:
+            - grip
+            - harmonic
+          type: array
+          minItems: 1
+          title: Analyses
+        harmonic:
+          $ref: '#/components/schemas/Harmonic'
+      additionalProperties: false
+      type: object
+      required:
+      - grip_force_n
+      title: SimulationRequest
+      description: Everything that defines one simulation.
+    SimulationResult:
+      properties:
+        request:
+          $ref: '#/components/schemas/SimulationRequest'
+        provenance:
+          $ref: '#/components/schemas/Provenance'
+        grip:
+          anyOf:
+          - $ref: '#/components/schemas/GripResult'
+          - type: 'null'
+        harmonic:
+          anyOf:
+          - $ref: '#/components/schemas/HarmonicResult'
+          - type: 'null'
+      additionalProperties: false
+      type: object
+      required:
+      - request
+      - provenance
+      title: SimulationResult
+    Spectrum:
+      properties:
+        frequencies_hz:
+          items:
+            type: number
+          type: array
+          maxItems: 200000
+          minItems: 1
+          title: Frequencies Hz
+        x_m_s2:
+          items:
+            type: number
+            minimum: 0.0
+          type: array
+          maxItems: 200000
+          title: X M S2
+        y_m_s2:
+          items:
+            type: number
+            minimum: 0.0
+          type: array
+          maxItems: 200000
+          title: Y M S2
+        z_m_s2:
+          items:
+            type: number
+            minimum: 0.0
+          type: array
+          maxItems: 200000
+          title: Z M S2
+      additionalProperties: false
+      type: object
+      required:
+      - frequencies_hz
+      - x_m_s2
+      - y_m_s2
+      - z_m_s2
+      title: Spectrum
+      description: 'Narrowband spectrum: r.m.s. acceleration per line and axis, m/s^2, in sensor axes.'
+    StepLog:
+      properties:
+        load_factor:
+          type: number
+          title: Load Factor
+        iterations:
+          type: integer
+          title: Iterations
+        residual_norm:
+          type: number
+          title: Residual Norm
+        cutbacks:
+          type: integer
+          title: Cutbacks
+          default: 0
+      additionalProperties: false
+      type: object
+      required:
+      - load_factor
+      - iterations
+      - residual_norm
+      title: StepLog
+    SweepAccuracy:
+      properties:
+        method:
+          type: string
+          enum:
+          - reduced
+          - direct
+          title: Method
+        basis_size:
+          type: integer
+          title: Basis Size
+        check_frequencies_hz:
+          items:
+            type: number
+          type: array
+          title: Check Frequencies Hz
+        max_relative_error:
+          type: number
+          title: Max Relative Error
+        tolerance:
+          type: number
+          title: Tolerance
+        fell_back_to_direct:
+          type: boolean
+          title: Fell Back To Direct
+      additionalProperties: false
+      type: object
+      required:
+      - method
+      - basis_size
+      - check_frequencies_hz
+      - max_relative_error
+      - tolerance
+      - fell_back_to_direct
+      title: SweepAccuracy
+    Task:
+      properties:
+        name:
+          type: string
+          maxLength: 100
+          minLength: 1
+          title: Name
+        duration_h:
+          type: number
+          maximum: 24.0
+          exclusiveMinimum: 0.0
+          title: Duration H
+          description: Daily exposure time of the task
+        time_history:
+          anyOf:
+          - $ref: '#/components/schemas/TimeHistory'
+          - type: 'null'
+        spectrum:
+          anyOf:
+          - $ref: '#/components/schemas/Spectrum'
+          - type: 'null'
+        third_octave:
+          anyOf:
+          - $ref: '#/components/schemas/ThirdOctave'
+          - type: 'null'
+        sensor_euler_deg:
+          anyOf:
+          - $ref: '#/components/schemas/EulerAnglesDeg'
+          - type: 'null'
+          description: 'Sensor orientation, Eq. (4); omitted: sensor axes are the handle''s basicentric
+            axes'
+      additionalProperties: false
+      type: object
+      required:
+      - name
+      - duration_h
+      title: Task
+      description: 'One task of the working day: its daily exposure time and the handle''s vibration.'
+    TaskResult:
+      properties:
+        name:
+          type: string
+          title: Name
+        duration_h:
+          type: number
+          title: Duration H
+        input_kind:
+          type: string
+          enum:
+          - time_history
+          - spectrum
+          - third_octave
+          title: Input Kind
+        method:
+          type: string
+          title: Method
+          description: How a_hw was obtained
+        a_hwx_m_s2:
+          type: number
+          title: A Hwx M S2
+          description: Frequency-weighted r.m.s., x_h (ISO 5349-1 Eq. (A.1))
+        a_hwy_m_s2:
+          type: number
+          title: A Hwy M S2
+        a_hwz_m_s2:
+          type: number
+          title: A Hwz M S2
+        a_hv_m_s2:
+          type: number
+          title: A Hv M S2
+          description: Vibration total value, ISO 5349-1 Eq. (1)
+        a_hv_band_sum_m_s2:
+          type: number
+          title: A Hv Band Sum M S2
+          description: a_hv from the band table's weighted values; equals a_hv for spectra and bands,
+            a cross-check for time histories
+        wh_filter_max_error:
+          anyOf:
+          - type: number
+          - type: 'null'
+          title: Wh Filter Max Error
+          description: 'Time histories: largest relative error of the digital Wh filter against |Wh(f)|,
+            1-1250 Hz, at this sampling rate'
+        partial_a8_m_s2:
+          type: number
+          title: Partial A8 M S2
+          description: a_hv sqrt(T/8 h), ISO 5349-1 Eq. (3) term
+        time_to_action_value_h:
+          anyOf:
+          - type: number
+          - type: 'null'
+          title: Time To Action Value H
+          description: 'Daily time at a_hv to reach A(8) = 2.5 m/s^2: 8 h (2.5/a_hv)^2; null if a_hv =
+            0'
+        time_to_limit_value_h:
+          anyOf:
+          - type: number
+          - type: 'null'
+          title: Time To Limit Value H
+          description: Daily time at a_hv to reach A(8) = 5 m/s^2; null if a_hv = 0
+        sensor_rotated:
+          type: boolean
+          title: Sensor Rotated
+          description: Sensor axes turned into handle axes with Eq. (4)
+        bands:
+          $ref: '#/components/schemas/BandTable'
+      additionalProperties: false
+      type: object
+      required:
+      - name
+      - duration_h
+      - input_kind
+      - method
+      - a_hwx_m_s2
+      - a_hwy_m_s2
+      - a_hwz_m_s2
+      - a_hv_m_s2
+      - a_hv_band_sum_m_s2
+      - partial_a8_m_s2
+      - time_to_action_value_h
+      - time_to_limit_value_h
+      - sensor_rotated
+      - bands
+      title: TaskResult
+    ThirdOctave:
+      properties:
+        band_centres_hz:
+          items:
+            type: number
+          type: array
+          maxItems: 54
+          minItems: 1
+          title: Band Centres Hz
+        x_m_s2:
+          items:
+            type: number
+            minimum: 0.0
+          type: array
+          title: X M S2
+        y_m_s2:
+          items:
+            type: number
+            minimum: 0.0
+          type: array
+          title: Y M S2
+        z_m_s2:
+          items:
+            type: number
+            minimum: 0.0
+          type: array
+          title: Z M S2
+      additionalProperties: false
+      type: object
+      required:
+      - band_centres_hz
+      - x_m_s2
+      - y_m_s2
+      - z_m_s2
+      title: ThirdOctave
+      description: One-third-octave band r.m.s. acceleration per axis, m/s^2, in sensor axes.
+    TimeHistory:
+      properties:
+        lowest_band_hz:
+          type: number
+          title: Lowest Band Hz
+          description: Centre of the lowest band of the band table; at most 6.3 Hz (the ISO 5349-1 range)
+          default: 6.3
+        highest_band_hz:
+          type: number
+          title: Highest Band Hz
+          description: Centre of the highest band of the band table; at least 1250 Hz
+          default: 1250.0
+        sampling_rate_hz:
+          type: number
+          maximum: 200000.0
+          exclusiveMinimum: 0.0
+          title: Sampling Rate Hz
+        x_m_s2:
+          items:
+            type: number
+          type: array
+          maxItems: 1200000
+          minItems: 2
+          title: X M S2
+        y_m_s2:
+          items:
+            type: number
+          type: array
+          maxItems: 1200000
+          minItems: 2
+          title: Y M S2
+        z_m_s2:
+          items:
+            type: number
+          type: array
+          maxItems: 1200000
+          minItems: 2
+          title: Z M S2
+      additionalProperties: false
+      type: object
+      required:
+      - sampling_rate_hz
+      - x_m_s2
+      - y_m_s2
+      - z_m_s2
+      title: TimeHistory
+      description: 'Acceleration samples per axis, m/s^2, uniformly sampled, in sensor axes.
+
+
+        Fields are declared in the order their cross-checks need: each validator sees the fields
+
+        before it, so every error is reported at the field it concerns.'
+  securitySchemes:
+    HTTPBearer:
+      type: http
+      description: An API key from HAVSIM_API_KEYS
+      scheme: bearer

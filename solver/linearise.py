@@ -1,0 +1,138 @@
+"""Linearisation about the gripped state and the harmonic step (MODEL.md 4.2).
+
+About the converged grip state the reduced system is
+
+    (K + i w C - w^2 M) z = F_e U_h,
+
+K: tangent of tissue (material + geometric, with the prestress), skin, joints, the shoulder
+ground springs and the contact in stick (normal and tangential penalty); M: consistent mass of
+tissue and skin plus the rigid bones' mass and inertia; C: Rayleigh damping alpha M + beta K per
+tissue and skin plus the joint dampers. Under base motion the handle and the anchors of the
+shoulder's ground springs move together by U_h along axis e (as CalculiX's ``*BASE MOTION``
+drives every support), so the load is F_e = B^T (K_contact + K_ground) L_e with L_e the unit
+translation. ``alpha M`` acts on absolute velocity, ``beta K_tissue`` on deformation only (the
+tissue stiffness annihilates rigid translation); neither damps the contact springs. In the
+harmonic step every contact point in contact sticks, with the tangential stiffness equal to the
+normal penalty (docs/contact.md: a tenth of it would add ~7 % shear compliance). The grip
+moments stay applied as conservative loads, so their load stiffness is part of K.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import NDArray
+
+from solver import excitation
+from solver.errors import InvalidModelError
+from solver.grip import GripState
+from solver.handarm import TISSUE_REGIONS
+from solver.harmonic import frequency_response
+from solver.request import Harmonic
+from solver.result import (HarmonicPoint, HarmonicResult, MeasuredResponse, PointTransmissibility,
+                           SweepAccuracy)
+from solver.system import HandArmSystem
+
+
+@dataclass
+class LinearSystem:
+    """Reduced matrices about the gripped state, shapes (n_dof, n_dof), and loads (n_dof, 3)."""
+
+    K: sp.csr_matrix
+    C: sp.csr_matrix
+    M: sp.csr_matrix
+    F: NDArray[np.float64]
+
+
+def linearise(system: HandArmSystem, state: GripState) -> LinearSystem:
+    """Assemble K, C, M and the base-motion loads of MODEL.md 4.2 at the gripped state."""
+    p, u, bodies = system.params, state.u, system.bodies
+    n = system.n_nodes
+    c = state.contact
+    k_regions = [system.solid.stiffness_of_region(u, i) for i in range(len(TISSUE_REGIONS))]
+    _, k_skin = system.skin.residual_and_tangent(u)
+    stick = system.penalty_pa_per_m
+    k_contact = system.contact.harmonic_stiffness(c, stick_penalty_pa_per_m=stick)
+    _, k_self, _ = system.self_contact.evaluate(u)
+    k_full = (sum(k_regions) + k_skin + system.ground + k_contact - k_self).tocsr()
+    _, K = bodies.reduce(state.evaluation.nodal_force, k_full)
+    _, k_joints = system.joints.force_and_tangent()
+    k_moments = sum(s * t for s, t in zip(state.scales, state.evaluation.moment_tangents))
+    K = (K + k_joints - k_moments).tocsr()
+
+    densities = [p.hand_tissue_density_kg_m3, p.arm_tissue_density_kg_m3]
+    alphas = [p.hand_tissue_rayleigh_alpha_per_s, p.arm_tissue_rayleigh_alpha_per_s]
+    betas = [p.hand_tissue_rayleigh_beta_s, p.arm_tissue_rayleigh_beta_s]
+    m_regions = [system.solid.mass_matrix([rho if j == i else 0.0 for j in range(len(densities))])
+                 for i, rho in enumerate(densities)]
+    m_skin = system.skin.mass_matrix(p.skin_density_kg_m3)
+    m_full = sum(m_regions) + m_skin
+    c_full = (sum(a * m + b * k for a, b, m, k in zip(alphas, betas, m_regions, k_regions))
+              + p.skin_rayleigh_alpha_per_s * m_skin + p.skin_rayleigh_beta_s * k_skin)
+    M = (bodies.reduce_matrix(m_full) + bodies.mass_matrix(system.mesh.bones, p.bone_density_kg_m3)).tocsr()
+    C = (bodies.reduce_matrix(c_full) + system.joints.damping_matrix()).tocsr()
+
+    translation = np.zeros((3 * n, 3))
+    for e in range(3):
+        translation[e::3, e] = 1.0
+    support = system.contact.base_motion_load(c, stick_penalty_pa_per_m=stick) + system.ground @ translation
+    F = bodies.tangent_map().T @ support
+    return LinearSystem(K, C, M, np.asarray(F))
+
+
+def output_selector(system: HandArmSystem, names: list[str]) -> tuple[sp.csr_matrix, NDArray[np.int64]]:
+    """Rows of the dof map for the x, y, z displacement of each named landmark's skin node."""
+    unknown = [name for name in names if name not in system.mesh.landmarks]
+    if unknown:
+        raise InvalidModelError(f"unknown output point(s) {unknown}; known landmarks: "
+                                f"{sorted(system.mesh.landmarks)}", stage="harmonic")
+    nodes = np.array([system.mesh.landmarks[name][0] for name in names], dtype=np.int64)
+    rows = (3 * nodes[:, None] + np.arange(3)).reshape(-1)
+    return system.bodies.tangent_map()[rows].tocsr(), nodes
+
+
+def _axes(values: NDArray) -> PointTransmissibility:
+    """(nf, 4) columns x, y, z, rss -> a point's four spectra."""
+    return PointTransmissibility(x=values[:, 0].tolist(), y=values[:, 1].tolist(), z=values[:, 2].tolist(),
+                                 rss=values[:, 3].tolist())
+
+
+def harmonic_result(system: HandArmSystem, state: GripState, spec: Harmonic,
+                    progress: Callable[[float], None] | None = None) -> HarmonicResult:
+    """The ``harmonic`` block: transfer matrices, Eq. (3) transmissibility, rss, measured response."""
+    lin = linearise(system, state)
+    selector, nodes = output_selector(system, spec.output_points)
+    freqs = np.asarray(spec.frequency_grid_hz(), dtype=float)
+    sweep = frequency_response(lin.K, lin.C, lin.M, lin.F, selector, freqs, method=spec.method,
+                               progress=progress)
+    H = sweep.transfer
+    amplitudes = np.full(3, spec.acceleration_m_s2)
+    mag = excitation.transmissibility(H)
+    rss = excitation.rss_transmissibility(H, amplitudes)
+    phase = excitation.phase_deg(H)
+    x_now = system.mesh.nodes[nodes] + state.u[nodes]
+    points = {}
+    for k, name in enumerate(spec.output_points):
+        points[name] = HarmonicPoint(
+            landmark=name, position_mm=(x_now[k] * 1e3).round(3).tolist(),
+            transmissibility=_axes(np.column_stack([mag[:, k], rss[:, k]])),
+            phase_deg=_axes(np.column_stack([phase[:, k], np.zeros(len(freqs))])),
+            transfer_real=H[:, k].real.tolist(), transfer_imag=H[:, k].imag.tolist())
+    measured = None
+    if spec.measured_spectrum is not None:
+        ms = spec.measured_spectrum
+        exc, resp, resp_rss = excitation.measured_response(H, freqs, ms)
+        measured = MeasuredResponse(
+            frequencies_hz=list(ms.frequencies_hz),
+            excitation_m_s2={a: exc[:, i].tolist() for i, a in enumerate("xyz")},
+            points={name: {**{a: resp[:, k, i].tolist() for i, a in enumerate("xyz")}, "rss": resp_rss[:, k].tolist()}
+                    for k, name in enumerate(spec.output_points)})
+    accuracy = SweepAccuracy(method=sweep.method, basis_size=sweep.basis_size,
+                             check_frequencies_hz=list(sweep.check_frequencies_hz),
+                             max_relative_error=sweep.max_relative_error, tolerance=sweep.tolerance,
+                             fell_back_to_direct=sweep.fell_back_to_direct)
+    return HarmonicResult(frequencies_hz=freqs.tolist(), acceleration_m_s2=spec.acceleration_m_s2,
+                          points=points, accuracy=accuracy, measured=measured)

@@ -1,0 +1,60 @@
+"""Post-processing: turn converged solver states into the result document (solver/result.py)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from solver.grip import GripSettings, GripState
+from solver.handarm import SKIN_GROUPS, TISSUE_REGIONS
+from solver.result import CONTACT_GROUPS, FINGERS, FingerContact, GripResult, JointMoments, PressureMap, StepLog
+from solver.system import HandArmSystem
+
+PRESSURE_MAP_SHAPE = (72, 60)
+"""Cells of the unrolled handle pressure map: (theta, y)."""
+
+
+def grip_result(system: HandArmSystem, state: GripState, requested_n: float, settings: GripSettings) -> GripResult:
+    """The ``grip`` block: per-digit contact, the handle pressure map, strains, convergence."""
+    c = state.contact
+    fingers: dict[str, FingerContact] = {}
+    for name in CONTACT_GROUPS:
+        gid = SKIN_GROUPS.index(name)
+        moments = None
+        if name in FINGERS:
+            s = state.scales[FINGERS.index(name)]
+            dip, pip, mcp = s * system.moment_ratio
+            moments = JointMoments(dip=dip, pip=pip, mcp=mcp)
+        fingers[name] = FingerContact(
+            contact_force_n=float(c.group_normal_force_n[gid]),
+            max_pressure_kpa=float(c.group_max_pressure_pa[gid]) / 1e3,
+            contact_area_mm2=float(c.group_area_m2[gid]) * 1e6,
+            joint_moments_n_m=moments)
+    theta, y, p = system.contact.pressure_map(c, *PRESSURE_MAP_SHAPE)
+    strain = system.solid.log_strain(state.u)
+    peak = {r: float(np.max(strain[system.mesh.tet_region == i], initial=0.0)) for i, r in enumerate(TISSUE_REGIONS)}
+    achieved = float(sum(c.group_normal_force_n[SKIN_GROUPS.index(f)] for f in FINGERS))
+    return GripResult(
+        converged=True,
+        grip_force_n=achieved,
+        requested_grip_force_n=requested_n,
+        fingers=fingers,
+        pressure_map=PressureMap(theta_deg=np.round(theta, 4).tolist(), y_mm=np.round(y, 4).tolist(),
+                                 pressure_kpa=np.round(p, 4).tolist()),
+        peak_log_strain=peak,
+        newton_iterations=state.iterations,
+        load_steps=[StepLog(load_factor=s.load_factor, iterations=s.iterations, residual_norm=s.residual_norm,
+                            cutbacks=s.cutbacks) for s in state.steps],
+        convergence_criteria={"force_tol_n": settings.force_tol_n, "grip_tol_relative": settings.grip_tol,
+                              "disp_tol_m": settings.disp_tol_m, "augment_tol_relative": settings.augment_tol_relative},
+    )
+
+
+def model_vtu(system: HandArmSystem, state: GripState) -> bytes:
+    """The gripped model for ParaView: displacement, contact pressure and log strain fields."""
+    from solver.export.vtu import write_vtu
+
+    mesh = system.mesh
+    return write_vtu(mesh, state.u,
+                     point_data={"contact_pressure_kpa": system.contact.nodal_pressure(state.contact) / 1e3},
+                     cell_data={"log_strain": system.solid.log_strain(state.u),
+                                "region": mesh.tet_region.astype(np.int32)})

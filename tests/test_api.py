@@ -1,0 +1,390 @@
+"""The HTTP API over a real uvicorn server, on both back ends (no worker: jobs stay queued unless a
+test finishes one through the store, as a worker would)."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import time
+from typing import Any
+
+import httpx
+import pytest
+
+from conftest import COARSE, Api
+from solver.request import SimulationRequest
+from solver.result import (HarmonicPoint, HarmonicResult, PointTransmissibility, Provenance, SimulationResult,
+                           SweepAccuracy)
+from worker.store import Store
+
+HARMONIC = {"grip_force_n": 30, "mesh": {"resolution": "coarse"}, "analyses": ["grip", "harmonic"],
+            "harmonic": {"frequencies_hz": [10.0, 20.0, 40.0]}}
+FREQS = [10.0, 20.0, 40.0]
+
+
+def closed_form_t(f: float, f0: float) -> float:
+    """Transmissibility of an undamped base-excited oscillator, |1 / (1 - (f/f0)^2)|."""
+    return abs(1.0 / (1.0 - (f / f0) ** 2))
+
+
+def harmonic_result(request: dict[str, Any]) -> SimulationResult:
+    """A valid result document whose transmissibility is a known closed form."""
+    points = {}
+    for name, f0 in (("wrist", 25.0), ("shoulder", 30.0)):
+        t = [closed_form_t(f, f0) for f in FREQS]
+        points[name] = HarmonicPoint(
+            landmark=name, position_mm=[0.0, 0.0, 100.0],
+            transmissibility=PointTransmissibility(x=t, y=[v / 2 for v in t], z=[v / 4 for v in t], rss=t),
+            phase_deg=PointTransmissibility(x=[0.0] * 3, y=[0.0] * 3, z=[0.0] * 3, rss=[0.0] * 3),
+            transfer_real=[[[0.0] * 3] * 3] * 3, transfer_imag=[[[0.0] * 3] * 3] * 3)
+    return SimulationResult(
+        request=SimulationRequest.model_validate(request),
+        provenance=Provenance(model_version="0.1.0", parameter_set="wang2022", parameter_set_version="1",
+                              parameters={}, mesh_resolution="coarse", node_count=10, element_count=1,
+                              dof_count=30, timings_s={}),
+        harmonic=HarmonicResult(frequencies_hz=FREQS, acceleration_m_s2=16.0, points=points,
+                                accuracy=SweepAccuracy(method="direct", basis_size=0, check_frequencies_hz=[],
+                                                       max_relative_error=0.0, tolerance=0.01,
+                                                       fell_back_to_direct=False)))
+
+
+def finish(store: Store, job_id: str, result: SimulationResult, vtu: bytes = b"<VTKFile/>") -> None:
+    """Do what a worker does on success: take the lease and write the outcome."""
+    assert store.acquire(job_id, "test-worker", time.time(), 30.0) is not None
+    assert store.complete(job_id, "test-worker", time.time(), result.model_dump_json(), {"model.vtu": vtu}) is not None
+
+
+def post_raw(client: httpx.Client, body: str, path: str = "/v1/simulations") -> httpx.Response:
+    return client.post(path, content=body.encode(), headers={"Content-Type": "application/json"})
+
+
+def assert_problem(r: httpx.Response, status: int, slug: str) -> dict[str, Any]:
+    assert r.status_code == status, r.text
+    assert r.headers["content-type"].startswith("application/problem+json")
+    body = r.json()
+    assert body["type"] == f"urn:havsim:problem:{slug}" and body["status"] == status and body["title"]
+    return body
+
+
+def job_ids(client: httpx.Client) -> list[str]:
+    return [j["id"] for j in client.get("/v1/simulations", params={"limit": 100}).json()["items"]]
+
+
+# ---- authentication and tenants -------------------------------------------------------------
+
+def test_requests_without_a_valid_key_are_401(api: Api) -> None:
+    r = api.anonymous.post("/v1/simulations", json=COARSE)
+    assert_problem(r, 401, "unauthorized")
+    assert r.headers["www-authenticate"] == "Bearer"
+    assert_problem(api.anonymous.get("/v1/simulations", headers={"Authorization": "Bearer nope"}), 401, "unauthorized")
+    assert_problem(api.anonymous.get("/v1/presets", headers={"Authorization": "Basic a2V5"}), 401, "unauthorized")
+    assert api.anonymous.get("/healthz").json() == {"status": "ok"}
+    assert api.store.list_jobs("", None, None, 10) == []
+
+
+def test_another_tenants_job_is_a_404(api: Api) -> None:
+    job_id = api.alice.post("/v1/simulations", json=COARSE).json()["id"]
+    unknown = assert_problem(api.bob.get("/v1/simulations/00000000-0000-0000-0000-000000000000"), 404, "not-found")
+    for method, path in (("GET", ""), ("GET", "/result"), ("GET", "/model.vtu"), ("DELETE", "")):
+        body = assert_problem(api.bob.request(method, f"/v1/simulations/{job_id}{path}"), 404, "not-found")
+        assert body["title"] == unknown["title"]
+    assert job_ids(api.bob) == []
+    assert api.alice.get(f"/v1/simulations/{job_id}").json()["status"] == "queued"  # bob's DELETE did nothing
+
+
+# ---- validation: 4xx naming the field and the bound --------------------------------------------
+
+SPECTRUM = {"frequencies_hz": [10.0, 20.0], "x_m_s2": [1.0, 2.0], "y_m_s2": [1.0, 2.0], "z_m_s2": [1.0, 2.0]}
+INVALID = {
+    "negative grip force": ({"grip_force_n": -5}, "grip_force_n", "greater_than", {"gt": 0.0}),
+    "grip force above range": ({"grip_force_n": 500}, "grip_force_n", "less_than_equal", {"le": 200.0}),
+    "missing grip force": ({"mesh": {"resolution": "coarse"}}, "grip_force_n", "missing", None),
+    "unknown posture": ({"grip_force_n": 30, "posture": {"preset": "standing"}}, "posture.preset",
+                        "literal_error", {"expected": "'iso10819'"}),
+    "unknown mesh resolution": ({"grip_force_n": 30, "mesh": {"resolution": "ultra"}}, "mesh.resolution",
+                                "literal_error", {"expected": "'coarse', 'default' or 'fine'"}),
+    "10^6 frequencies": ({"grip_force_n": 30, "analyses": ["grip", "harmonic"],
+                          "harmonic": {"frequencies_hz": list(range(1, 10**6 + 1))}},
+                         "harmonic.frequencies_hz", "too_long", {"field_type": "List", "max_length": 2000,
+                                                                 "actual_length": 10**6}),
+    "frequencies not increasing": ({"grip_force_n": 30, "harmonic": {"frequencies_hz": [20.0, 10.0]}},
+                                   "harmonic.frequencies_hz", "value_error", None),
+    "spectrum axis length mismatch": ({"grip_force_n": 30, "harmonic": {"measured_spectrum": {**SPECTRUM,
+                                                                                             "y_m_s2": [1.0]}}},
+                                      "harmonic.measured_spectrum", "value_error", None),
+    "spectrum above 1000 Hz": ({"grip_force_n": 30, "harmonic": {"measured_spectrum": {
+        **SPECTRUM, "frequencies_hz": [10.0, 2000.0]}}}, "harmonic.measured_spectrum", "value_error", None),
+    "spectrum missing an axis": ({"grip_force_n": 30, "harmonic": {"measured_spectrum": {
+        k: v for k, v in SPECTRUM.items() if k != "z_m_s2"}}}, "harmonic.measured_spectrum.z_m_s2", "missing", None),
+    "unknown parameter set": ({"grip_force_n": 30, "materials": {"parameter_set": "nope"}},
+                              "materials.parameter_set", "value_error", None),
+    "unknown override": ({"grip_force_n": 30, "materials": {"overrides": {"bogus_kpa": 1.0}}},
+                         "materials", "value_error", None),
+    "unknown field": ({"grip_force_n": 30, "grip_force_lbf": 7}, "grip_force_lbf", "extra_forbidden", None),
+    "harmonic without grip": ({"grip_force_n": 30, "analyses": ["harmonic"]}, "analyses", "value_error", None),
+}
+
+
+@pytest.mark.parametrize("case", list(INVALID), ids=list(INVALID))
+def test_invalid_requests_name_the_field_and_bound(api: Api, case: str) -> None:
+    body, field, error_type, bound = INVALID[case]
+    before = job_ids(api.alice)
+    problem = assert_problem(api.alice.post("/v1/simulations", json=body), 422, "validation-error")
+    match = [e for e in problem["errors"] if e["field"] == field]
+    assert match, problem["errors"]
+    assert match[0]["error_type"] == error_type and match[0]["loc"][0] == "body"
+    if bound is not None:
+        assert match[0]["bound"] == bound
+    assert field in problem["detail"]
+    assert job_ids(api.alice) == before
+
+
+@pytest.mark.parametrize("raw,field", [
+    ('{"grip_force_n": NaN}', "grip_force_n"),
+    ('{"grip_force_n": Infinity}', "grip_force_n"),
+    ('{"grip_force_n": 30, "harmonic": {"frequencies_hz": [10, -Infinity]}}', "harmonic.frequencies_hz.1"),
+    ('{"grip_force_n": 30, "materials": {"overrides": {"skin_e_mpa": NaN}}}', "materials.overrides.skin_e_mpa"),
+])
+def test_non_finite_numbers_are_422_never_stored(api: Api, raw: str, field: str) -> None:
+    problem = assert_problem(post_raw(api.alice, raw), 422, "validation-error")
+    assert [e["error_type"] for e in problem["errors"] if e["field"] == field] == ["finite_number"]
+    assert job_ids(api.alice) == []
+
+
+def test_malformed_json_is_422(api: Api) -> None:
+    problem = assert_problem(post_raw(api.alice, '{"grip_force_n": 30,'), 422, "validation-error")
+    assert problem["errors"][0]["error_type"] == "json_invalid"
+
+
+def test_body_over_the_size_limit_is_413(api: Api) -> None:
+    limit = api.settings.max_body_bytes
+    filler = json.dumps({"grip_force_n": 30, "pad": "x" * (limit + 10)})
+    problem = assert_problem(post_raw(api.alice, filler), 413, "body-too-large")
+    assert problem["errors"][0]["field"] == "body" and problem["errors"][0]["bound"] == {"max_bytes": limit}
+
+    def chunks():  # no Content-Length: the limit is enforced while reading
+        yield b'{"grip_force_n": 30, "pad": "'
+        for _ in range(limit // 65536 + 2):
+            yield b"x" * 65536
+        yield b'"}'
+
+    r = api.alice.post("/v1/simulations", content=chunks(), headers={"Content-Type": "application/json"})
+    assert assert_problem(r, 413, "body-too-large")["errors"][0]["bound"] == {"max_bytes": limit}
+    assert job_ids(api.alice) == []
+
+
+# ---- nothing lost when a request fails ---------------------------------------------------------
+
+def test_failed_requests_leave_stored_jobs_untouched(api: Api) -> None:
+    kept = api.alice.post("/v1/simulations", json=COARSE, headers={"Idempotency-Key": "k1"}).json()
+    for body, _, _, _ in list(INVALID.values())[:6]:
+        api.alice.post("/v1/simulations", json=body, headers={"Idempotency-Key": "k1"})
+    post_raw(api.alice, '{"grip_force_n": NaN}')
+    bad_batch = api.alice.post("/v1/batches", json={"requests": [COARSE, {"grip_force_n": -1}, COARSE]})
+    problem = assert_problem(bad_batch, 422, "validation-error")
+    assert problem["errors"][0]["field"] == "requests.1.grip_force_n"
+    assert_problem(api.alice.post("/v1/simulations", json={**COARSE, "grip_force_n": 31},
+                                  headers={"Idempotency-Key": "k1"}), 409, "idempotency-key-reused")
+    assert job_ids(api.alice) == [kept["id"]]
+    now = api.alice.get(f"/v1/simulations/{kept['id']}").json()
+    assert now["request"] == kept["request"] and now["status"] == "queued" and now["updated_at"] == kept["updated_at"]
+
+
+# ---- idempotency and dedup -----------------------------------------------------------------------
+
+def test_idempotency_key_returns_the_same_job(api: Api) -> None:
+    first = api.alice.post("/v1/simulations", json=COARSE, headers={"Idempotency-Key": "abc"})
+    again = api.alice.post("/v1/simulations", json=COARSE, headers={"Idempotency-Key": "abc"})
+    assert first.status_code == 202 and again.status_code == 200
+    assert again.json()["id"] == first.json()["id"] and again.headers["idempotent-replayed"] == "true"
+    other = api.bob.post("/v1/simulations", json=COARSE, headers={"Idempotency-Key": "abc"})
+    assert other.status_code == 202 and other.json()["id"] != first.json()["id"]  # keys are per tenant
+    reused = api.alice.post("/v1/simulations", json={**COARSE, "grip_force_n": 40}, headers={"Idempotency-Key": "abc"})
+    assert "different request body" in assert_problem(reused, 409, "idempotency-key-reused")["detail"]
+    long_key = api.alice.post("/v1/simulations", json=COARSE, headers={"Idempotency-Key": "k" * 201})
+    assert assert_problem(long_key, 422, "validation-error")["errors"][0]["field"] == "Idempotency-Key"
+    assert job_ids(api.alice) == [first.json()["id"]]
+
+
+def test_identical_request_is_served_from_the_stored_result(api: Api) -> None:
+    job_id = api.alice.post("/v1/simulations", json=HARMONIC).json()["id"]
+    queued_twice = api.alice.post("/v1/simulations", json=HARMONIC)
+    assert queued_twice.status_code == 202 and queued_twice.json()["id"] != job_id  # only results are reused
+    finish(api.store, job_id, harmonic_result(HARMONIC))
+    same = {**HARMONIC, "grip_force_n": 30.0, "handle": {"diameter_mm": 40}}  # same request once defaults apply
+    r = api.alice.post("/v1/simulations", json=same)
+    assert r.status_code == 200 and r.json()["id"] == job_id and r.json()["deduplicated"] is True
+    assert r.json()["status"] == "succeeded" and r.headers["location"] == f"/v1/simulations/{job_id}"
+    assert api.alice.get(f"/v1/simulations/{job_id}").json()["deduplicated"] is False
+    assert api.alice.post("/v1/simulations", json={**HARMONIC, "grip_force_n": 31}).status_code == 202
+    assert api.bob.post("/v1/simulations", json=HARMONIC).status_code == 202  # another tenant computes its own
+    keyed = api.alice.post("/v1/simulations", json=HARMONIC, headers={"Idempotency-Key": "d1"})
+    assert keyed.json()["id"] == job_id and keyed.json()["deduplicated"] is True
+    replay = api.alice.post("/v1/simulations", json=HARMONIC, headers={"Idempotency-Key": "d1"})
+    assert replay.json()["id"] == job_id and replay.headers["idempotent-replayed"] == "true"
+
+
+# ---- results -----------------------------------------------------------------------------------
+
+def test_result_endpoints(api: Api) -> None:
+    job_id = api.alice.post("/v1/simulations", json=HARMONIC).json()["id"]
+    not_yet = assert_problem(api.alice.get(f"/v1/simulations/{job_id}/result"), 409, "result-not-ready")
+    assert not_yet["job_status"] == "queued"
+    assert_problem(api.alice.get(f"/v1/simulations/{job_id}/transmissibility"), 409, "result-not-ready")
+    result = harmonic_result(HARMONIC)
+    vtu = b'<?xml version="1.0"?><VTKFile type="UnstructuredGrid">\x00\x01'
+    finish(api.store, job_id, result, vtu)
+    job = api.alice.get(f"/v1/simulations/{job_id}").json()
+    assert job["status"] == "succeeded" and job["links"]["transmissibility"].endswith("/transmissibility")
+    assert api.alice.get(job["links"]["result"]).json() == json.loads(result.model_dump_json())
+
+    t = api.alice.get(f"/v1/simulations/{job_id}/transmissibility").json()
+    assert t["frequencies_hz"] == FREQS
+    assert t["points"]["wrist"]["x"] == pytest.approx([closed_form_t(f, 25.0) for f in FREQS])
+    r = api.alice.get(f"/v1/simulations/{job_id}/transmissibility", headers={"Accept": "text/csv"})
+    assert r.headers["content-type"].startswith("text/csv")
+    rows = list(csv.DictReader(io.StringIO(r.text)))
+    assert [float(row["frequency_hz"]) for row in rows] == FREQS
+    assert [float(row["shoulder_z"]) for row in rows] == pytest.approx([closed_form_t(f, 30.0) / 4 for f in FREQS])
+    assert set(rows[0]) == {"frequency_hz"} | {f"{p}_{a}" for p in ("wrist", "shoulder") for a in ("x", "y", "z", "rss")}
+
+    v = api.alice.get(f"/v1/simulations/{job_id}/model.vtu")
+    assert v.content == vtu and "attachment" in v.headers["content-disposition"]
+    assert_problem(api.alice.get(f"/v1/simulations/{job_id}/pressure-map"), 404, "not-computed")
+
+
+# ---- listing -------------------------------------------------------------------------------------
+
+def test_listing_is_newest_first_with_cursor_and_status_filter(api: Api) -> None:
+    ids = [api.alice.post("/v1/simulations", json={**COARSE, "grip_force_n": 10 + i}).json()["id"] for i in range(5)]
+    api.bob.post("/v1/simulations", json=COARSE)
+    seen, cursor, pages = [], None, 0
+    while True:
+        page = api.alice.get("/v1/simulations", params={"limit": 2, **({"cursor": cursor} if cursor else {})}).json()
+        seen += [j["id"] for j in page["items"]]
+        pages += 1
+        cursor = page["next_cursor"]
+        if cursor is None:
+            break
+    assert seen == ids[::-1] and pages == 3
+    for i in (1, 3):
+        assert api.alice.delete(f"/v1/simulations/{ids[i]}").json()["status"] == "cancelled"
+    cancelled = api.alice.get("/v1/simulations", params={"status": "cancelled"}).json()
+    assert [j["id"] for j in cancelled["items"]] == [ids[3], ids[1]] and cancelled["next_cursor"] is None
+    queued = api.alice.get("/v1/simulations", params={"status": "queued", "limit": 1}).json()
+    rest = api.alice.get("/v1/simulations", params={"status": "queued", "cursor": queued["next_cursor"]}).json()
+    assert [j["id"] for j in queued["items"] + rest["items"]] == [ids[4], ids[2], ids[0]]
+    bad = {"status": "done"}, {"cursor": "not-a-cursor"}, {"limit": 0}, {"limit": 101}
+    fields = [assert_problem(api.alice.get("/v1/simulations", params=p), 422, "validation-error")["errors"][0]
+              for p in bad]
+    assert [f["field"] for f in fields] == ["status", "cursor", "limit", "limit"]
+    assert fields[2]["bound"] == {"ge": 1} and fields[3]["bound"] == {"le": 100}
+
+
+# ---- cancel and delete ---------------------------------------------------------------------------
+
+def test_delete_cancels_queued_flags_running_deletes_finished(api: Api) -> None:
+    queued = api.alice.post("/v1/simulations", json=COARSE).json()["id"]
+    r = api.alice.delete(f"/v1/simulations/{queued}")
+    assert r.status_code == 200 and r.json()["status"] == "cancelled" and r.json()["error"]["type"].endswith("cancelled")
+    assert api.alice.delete(f"/v1/simulations/{queued}").status_code == 204
+    assert_problem(api.alice.get(f"/v1/simulations/{queued}"), 404, "not-found")
+
+    running = api.alice.post("/v1/simulations", json={**COARSE, "grip_force_n": 20}).json()["id"]
+    assert api.store.acquire(running, "test-worker", time.time(), 30.0) is not None
+    r = api.alice.delete(f"/v1/simulations/{running}")
+    assert r.status_code == 202 and r.json()["status"] == "running" and r.json()["cancel_requested"] is True
+    again = api.alice.delete(f"/v1/simulations/{running}")
+    assert again.status_code == 200 and again.json()["status"] == "running"
+    assert api.store.renew(running, "test-worker", time.time(), 30.0, "grip", 0.3).cancel_requested
+
+
+# ---- batches -------------------------------------------------------------------------------------
+
+def test_batch_sweep_is_reported_together(api: Api) -> None:
+    sweep = [{**COARSE, "grip_force_n": f} for f in (10, 20, 30)]
+    r = api.alice.post("/v1/batches", json={"requests": sweep}, headers={"Idempotency-Key": "sweep-1"})
+    assert r.status_code == 202 and r.headers["location"] == f"/v1/batches/{r.json()['id']}"
+    batch = r.json()
+    assert batch["counts"]["queued"] == 3 and batch["status"] == "in_progress"
+    assert [j["request"]["grip_force_n"] for j in batch["jobs"]] == [10.0, 20.0, 30.0]
+    assert all(j["batch_id"] == batch["id"] for j in batch["jobs"])
+    replay = api.alice.post("/v1/batches", json={"requests": sweep}, headers={"Idempotency-Key": "sweep-1"})
+    assert replay.status_code == 200 and replay.json()["id"] == batch["id"]
+    assert len(job_ids(api.alice)) == 3
+    for j in batch["jobs"]:
+        api.alice.delete(f"/v1/simulations/{j['id']}")
+    done = api.alice.get(f"/v1/batches/{batch['id']}").json()
+    assert done["status"] == "completed" and done["counts"]["cancelled"] == 3
+    assert_problem(api.bob.get(f"/v1/batches/{batch['id']}"), 404, "not-found")
+    too_many = api.alice.post("/v1/batches", json={"requests": [COARSE] * 101})
+    assert assert_problem(too_many, 422, "validation-error")["errors"][0]["bound"]["max_length"] == 100
+    empty = api.alice.post("/v1/batches", json={"requests": []})
+    assert assert_problem(empty, 422, "validation-error")["errors"][0]["field"] == "requests"
+
+
+def test_batch_reuses_stored_results(api: Api) -> None:
+    job_id = api.alice.post("/v1/simulations", json=HARMONIC).json()["id"]
+    finish(api.store, job_id, harmonic_result(HARMONIC))
+    batch = api.alice.post("/v1/batches", json={"requests": [HARMONIC, {**HARMONIC, "grip_force_n": 50}]}).json()
+    assert batch["jobs"][0]["id"] == job_id and batch["jobs"][0]["deduplicated"] is True
+    assert batch["counts"] == {"queued": 1, "running": 0, "succeeded": 1, "failed": 0, "cancelled": 0, "deleted": 0}
+
+
+# ---- presets, probes, unknown routes -------------------------------------------------------------
+
+def test_presets(api: Api) -> None:
+    p = api.alice.get("/v1/presets").json()
+    assert p["postures"] == ["iso10819"] and {"wang2022", "wu2017"} <= {s["name"] for s in p["parameter_sets"]}
+    assert p["output_points"][0] == "shoulder" and len(p["output_points"]) == 8
+    assert p["mesh_resolutions"] == ["coarse", "default", "fine"] and p["max_frequencies"] == 2000
+
+
+def test_readyz_needs_a_live_worker(api: Api) -> None:
+    body = assert_problem(api.anonymous.get("/readyz"), 503, "not-ready")
+    assert body["checks"] == {"store": "ok", "broker": "ok"} and body["workers"] == 0
+    api.store.beat("probe-worker", time.time())
+    assert api.anonymous.get("/readyz").json() == {"status": "ready", "store": "ok", "broker": "ok", "workers": 1}
+    api.store.beat("probe-worker", time.time() - 3600)
+    assert api.anonymous.get("/readyz").status_code == 503
+
+
+def test_unknown_routes_are_problems(api: Api) -> None:
+    assert_problem(api.alice.get("/v1/nothing-here"), 404, "not-found")
+    assert_problem(api.alice.put("/v1/simulations", json=COARSE), 405, "method-not-allowed")
+
+
+# ---- exposure (ISO 5349-1, synchronous) ------------------------------------------------------------
+
+ONE_BAND = {"name": "grinder", "duration_h": 2.0, "third_octave": {"band_centres_hz": [16.0], "x_m_s2": [3.0],
+                                                                    "y_m_s2": [4.0], "z_m_s2": [12.0]}}
+
+
+def test_exposure_json_and_csv(api: Api) -> None:
+    r = api.alice.post("/v1/exposure", json={"tasks": [ONE_BAND]})
+    assert r.status_code == 200, r.text
+    result = r.json()
+    task = result["tasks"][0]
+    wh = task["bands"]["wh_factor"][0]
+    assert task["a_hv_m_s2"] == pytest.approx(wh * 13.0, rel=1e-6)  # sqrt(3^2 + 4^2 + 12^2) = 13
+    assert result["a8_m_s2"] == pytest.approx(task["a_hv_m_s2"] * (2.0 / 8.0) ** 0.5, rel=1e-9)
+    c = api.alice.post("/v1/exposure", json={"tasks": [ONE_BAND]}, headers={"Accept": "text/csv"})
+    rows = list(csv.DictReader(io.StringIO(c.text)))
+    assert c.headers["content-type"].startswith("text/csv") and len(rows) == 1
+    assert float(rows[0]["weighted_z_m_s2"]) == pytest.approx(12.0 * wh, rel=1e-5)
+    bad = api.alice.post("/v1/exposure", json={"tasks": [{**ONE_BAND, "duration_h": -1}]})
+    assert assert_problem(bad, 422, "validation-error")["errors"][0]["field"] == "tasks.0.duration_h"
+    assert_problem(api.anonymous.post("/v1/exposure", json={"tasks": [ONE_BAND]}), 401, "unauthorized")
+
+
+def test_unreachable_store_is_a_503_problem(tmp_path, start_api) -> None:
+    from conftest import free_port, make_settings
+
+    dead = make_settings("redis", tmp_path, redis_url=f"redis://127.0.0.1:{free_port()}/0")
+    api = start_api(dead)
+    body = assert_problem(api.anonymous.get("/readyz"), 503, "not-ready")
+    assert body["checks"]["store"].startswith("unreachable") and body["checks"]["broker"].startswith("unreachable")
+    r = api.alice.post("/v1/simulations", json=COARSE)
+    assert_problem(r, 503, "store-unavailable")
+    assert r.headers["retry-after"] == "5"

@@ -1,0 +1,91 @@
+"""The quasi-static grip on the coarse hand-arm model (MODEL.md 4.1, issue 2 'done when')."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from solver import pipeline
+from solver.grip import ALPHA, GripSettings, GripSolver
+from solver.handarm import SKIN_GROUPS
+from solver.request import SimulationRequest
+from solver.result import FINGERS
+from solver.system import HandArmSystem
+from solver.mesh import build_mesh
+
+
+def _request(force: float) -> SimulationRequest:
+    return SimulationRequest.model_validate({"grip_force_n": force, "mesh": {"resolution": "coarse"}})
+
+
+@pytest.fixture(scope="module")
+def gripped():
+    req = _request(30.0)
+    mesh = build_mesh(req.hand, req.handle, req.posture, "coarse")
+    system = HandArmSystem(mesh, req.parameters())
+    state = GripSolver(system, 30.0).run()
+    return system, state
+
+
+def test_finger_forces_match_table1_shares(gripped):
+    system, state = gripped
+    forces = state.contact.group_normal_force_n[[SKIN_GROUPS.index(f) for f in FINGERS]]
+    assert abs(forces.sum() - 30.0) <= 0.02 * 30.0
+    np.testing.assert_allclose(forces, ALPHA * 30.0, rtol=0.05)
+
+
+def test_moments_close_the_fingers_in_the_paper_ratio(gripped):
+    system, state = gripped
+    assert np.all(state.scales > 0), "every finger needs a flexing moment to press on the handle"
+    np.testing.assert_allclose(system.moment_ratio / system.moment_ratio[0], [1.0, 3.46, 5.52])
+
+
+def test_gripped_hand_is_in_equilibrium(gripped):
+    """Applied joint moments are internal pairs, so the contact forces on the skin (normal and
+    friction) must balance the shoulder's ground-spring reactions, force and moment."""
+    system, state = gripped
+    u = state.u.reshape(-1)
+    f_contact = state.contact.force.reshape(-1, 3)
+    f_ground = -(system.ground @ u).reshape(-1, 3)
+    x = system.mesh.nodes + state.u
+    total = f_contact.sum(0) + f_ground.sum(0)
+    moment = np.cross(x, f_contact).sum(0) + np.cross(x, f_ground).sum(0)
+    scale = np.abs(f_contact).sum()
+    assert np.linalg.norm(total) < 1e-3 * scale
+    assert np.linalg.norm(moment) < 1e-3 * scale * 0.1
+
+
+def test_contact_only_on_hand_and_pressure_positive(gripped):
+    system, state = gripped
+    c = state.contact
+    assert np.all(c.pressure_pa >= 0.0)
+    for f in FINGERS:
+        assert c.group_max_pressure_pa[SKIN_GROUPS.index(f)] > 1e3
+    assert c.group_normal_force_n[SKIN_GROUPS.index("arm")] == 0.0
+
+
+def test_result_document_reports_the_grip():
+    out = pipeline.run(_request(30.0))
+    g = out.result.grip
+    assert g.converged and abs(g.grip_force_n - 30.0) < 0.6
+    assert set(g.fingers) == {"thumb", "index", "middle", "ring", "little", "palm"}
+    for f in FINGERS:
+        m = g.fingers[f].joint_moments_n_m
+        assert m.pip / m.dip == pytest.approx(3.46) and m.mcp / m.dip == pytest.approx(5.52)
+    p = np.array(g.pressure_map.pressure_kpa)
+    assert p.shape == (len(g.pressure_map.y_mm), len(g.pressure_map.theta_deg))
+    assert p.max() > 0
+    assert out.result.provenance.node_count > 0 and out.artifacts["model.vtu"][:5] == b"<?xml"
+
+
+@pytest.mark.slow
+def test_peak_pressure_rises_with_grip_force():
+    """Table 4 trend: peak pressure rises with grip force and is tens to hundreds of kPa."""
+    peaks = []
+    for force in (5.0, 10.0, 20.0, 40.0):
+        g = pipeline.run(_request(force)).result.grip
+        peaks.append(max(g.fingers[f].max_pressure_kpa for f in FINGERS))
+        top = max(FINGERS, key=lambda f: g.fingers[f].max_pressure_kpa)
+        assert top in ("index", "middle")
+    assert all(b > a for a, b in zip(peaks, peaks[1:]))
+    assert 5.0 < peaks[0] and peaks[-1] < 2000.0

@@ -1,0 +1,220 @@
+"""The job store's semantics, the same tests on both back ends (SQLite and the real Redis)."""
+
+from __future__ import annotations
+
+import threading
+import time
+import uuid
+
+import pytest
+
+from worker.store import BatchRecord, IdempotencyClaim, JobRecord, Store, dedup_key
+
+REQ = {"grip_force_n": 30.0, "mesh": {"resolution": "coarse"}, "analyses": ["grip"]}
+
+
+def new_job(tenant: str = "t1", request: dict | None = None, now: float | None = None) -> JobRecord:
+    now = time.time() if now is None else now
+    doc = request or REQ
+    return JobRecord(id=str(uuid.uuid4()), tenant=tenant, request=doc, model_version="m",
+                     dedup_key=dedup_key(doc, "m"), created_at=now, updated_at=now, enqueued_at=now)
+
+
+def test_insert_and_get_roundtrip(store: Store) -> None:
+    job = new_job()
+    assert store.insert([job]) is None
+    got = store.get(job.id)
+    assert got is not None and got.status == "queued" and got.request == REQ and got.seq == job.seq > 0
+    assert store.get_owned("t1", job.id) is not None
+    assert store.get_owned("t2", job.id) is None
+    assert store.get("no-such-job") is None
+
+
+def test_acquire_is_conditional(store: Store) -> None:
+    job = new_job()
+    store.insert([job])
+    now = time.time()
+    first = store.acquire(job.id, "w1", now, 30.0)
+    assert first is not None and first.status == "running" and first.attempts == 1
+    assert first.lease_owner == "w1" and first.lease_expires_at == pytest.approx(now + 30.0)
+    assert store.acquire(job.id, "w2", now, 30.0) is None  # a duplicate delivery does nothing
+    assert store.get(job.id).lease_owner == "w1"
+
+
+def test_concurrent_acquire_has_one_winner(store: Store) -> None:
+    job = new_job()
+    store.insert([job])
+    winners: list[str] = []
+    barrier = threading.Barrier(6)
+
+    def grab(owner: str) -> None:
+        barrier.wait()
+        if store.acquire(job.id, owner, time.time(), 30.0) is not None:
+            winners.append(owner)
+
+    threads = [threading.Thread(target=grab, args=(f"w{i}",)) for i in range(6)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert len(winners) == 1
+    assert store.get(job.id).lease_owner == winners[0] and store.get(job.id).attempts == 1
+
+
+def test_only_the_owner_renews_and_finishes(store: Store) -> None:
+    job = new_job()
+    store.insert([job])
+    store.acquire(job.id, "w1", time.time(), 5.0)
+    assert store.renew(job.id, "intruder", time.time(), 5.0, "grip", 0.5) is None
+    renewed = store.renew(job.id, "w1", time.time() + 1, 5.0, "grip", 0.5)
+    assert renewed is not None and renewed.stage == "grip" and renewed.fraction == 0.5
+    assert store.complete(job.id, "intruder", time.time(), "{}", {}) is None
+    assert store.fail(job.id, "intruder", time.time(), {"type": "x"}) is None
+    assert store.result(job.id) is None and store.get(job.id).status == "running"
+
+
+def test_complete_writes_result_artifacts_and_dedup_together(store: Store) -> None:
+    job = new_job()
+    store.insert([job])
+    store.acquire(job.id, "w1", time.time(), 5.0)
+    assert store.find_dedup("t1", job.dedup_key) is None
+    done = store.complete(job.id, "w1", time.time(), '{"answer": 42}', {"model.vtu": b"<VTKFile/>\x00\xff"})
+    assert done is not None and done.status == "succeeded" and done.artifacts == ["model.vtu"]
+    assert done.lease_owner is None and done.finished_at is not None
+    assert store.result(job.id) == '{"answer": 42}'
+    assert store.artifact(job.id, "model.vtu") == b"<VTKFile/>\x00\xff"
+    assert store.find_dedup("t1", job.dedup_key) == job.id
+    assert store.find_dedup("t2", job.dedup_key) is None  # dedup is per tenant
+    assert store.complete(job.id, "w1", time.time(), '{"answer": 0}', {}) is None  # written once
+    assert store.result(job.id) == '{"answer": 42}'
+
+
+def test_fail_keeps_the_problem(store: Store) -> None:
+    job = new_job()
+    store.insert([job])
+    store.acquire(job.id, "w1", time.time(), 5.0)
+    problem = {"type": "not-converged", "stage": "grip", "message": "residual 3e-2 N after 40 iterations"}
+    failed = store.fail(job.id, "w1", time.time(), problem)
+    assert failed is not None and failed.status == "failed" and store.get(job.id).error == problem
+    assert store.find_dedup("t1", job.dedup_key) is None
+
+
+def test_cancel_queued_and_running(store: Store) -> None:
+    queued, running = new_job(), new_job()
+    store.insert([queued, running])
+    store.acquire(running.id, "w1", time.time(), 5.0)
+    assert store.cancel("t2", queued.id, time.time()) is None  # not the owner's tenant
+    assert store.cancel("t1", queued.id, time.time()).status == "cancelled"
+    assert store.acquire(queued.id, "w2", time.time(), 5.0) is None  # cancelled job never starts
+    flagged = store.cancel("t1", running.id, time.time())
+    assert flagged is not None and flagged.status == "running" and flagged.cancel_requested
+    assert store.renew(running.id, "w1", time.time(), 5.0, "grip", 0.1).cancel_requested
+    stopped = store.mark_cancelled(running.id, "w1", time.time(), "grip")
+    assert stopped.status == "cancelled" and stopped.error["stage"] == "grip"
+
+
+def test_expired_lease_is_requeued_within_budget_then_fails(store: Store) -> None:
+    job = new_job()
+    store.insert([job])
+    t = time.time()
+    for attempt in (1, 2):
+        assert store.acquire(job.id, f"w{attempt}", t, 2.0).attempts == attempt
+        assert store.expired_leases(t + 1.0) == []
+        assert store.expired_leases(t + 3.0) == [job.id]
+        again = store.requeue_expired(job.id, t + 3.0, max_attempts=2)
+        if attempt == 1:
+            assert again.status == "queued" and again.lease_owner is None
+            assert store.renew(job.id, "w1", t + 3.0, 2.0) is None  # the dead worker's lease is gone
+        t += 3.0
+    assert again.status == "failed" and again.error["type"] == "attempts-exhausted"
+    assert again.error["last_error"]["type"] == "worker-lost"
+    assert store.expired_leases(t + 100.0) == []
+
+
+def test_release_requeues_then_fails_when_budget_spent(store: Store) -> None:
+    job = new_job()
+    store.insert([job])
+    problem = {"type": "internal-error", "stage": "mesh", "message": "ConnectionError"}
+    store.acquire(job.id, "w1", time.time(), 5.0)
+    assert store.release(job.id, "w1", time.time(), problem, max_attempts=2).status == "queued"
+    store.acquire(job.id, "w2", time.time(), 5.0)
+    spent = store.release(job.id, "w2", time.time(), problem, max_attempts=2)
+    assert spent.status == "failed" and spent.attempts == 2 and spent.error["last_error"] == problem
+
+
+def test_stale_queued_jobs_are_resent_once(store: Store) -> None:
+    t = time.time()
+    job = new_job(now=t - 100.0)
+    store.insert([job])
+    assert store.stale_queued(t - 200.0) == []
+    assert store.stale_queued(t - 50.0) == [job.id]
+    assert store.mark_resent(job.id, t, t - 50.0) is not None
+    assert store.mark_resent(job.id, t, t - 50.0) is None  # another reaper lost the race
+    assert store.stale_queued(t - 50.0) == []
+
+
+def test_list_newest_first_with_cursor_and_status(store: Store) -> None:
+    jobs = [new_job() for _ in range(5)]
+    for j in jobs:
+        store.insert([j])
+    store.insert([new_job(tenant="t2")])
+    store.cancel("t1", jobs[1].id, time.time())
+    store.cancel("t1", jobs[3].id, time.time())
+    page1 = store.list_jobs("t1", None, None, 2)
+    assert [j.id for j in page1] == [jobs[4].id, jobs[3].id]
+    page2 = store.list_jobs("t1", None, page1[-1].seq, 2)
+    assert [j.id for j in page2] == [jobs[2].id, jobs[1].id]
+    assert [j.id for j in store.list_jobs("t1", None, page2[-1].seq, 2)] == [jobs[0].id]
+    assert [j.id for j in store.list_jobs("t1", "cancelled", None, 10)] == [jobs[3].id, jobs[1].id]
+    assert [j.id for j in store.list_jobs("t1", "queued", jobs[2].seq, 10)] == [jobs[0].id]
+    assert len(store.list_jobs("t2", None, None, 10)) == 1
+
+
+def test_idempotency_claim_is_taken_once(store: Store) -> None:
+    a, b = new_job(), new_job()
+    claim = IdempotencyClaim(tenant="t1", scope="simulation", key="k", target=a.id, body_hash="h", created_at=time.time())
+    assert store.insert([a], None, claim) is None
+    held = store.insert([b], None, claim.model_copy(update={"target": b.id}))
+    assert held is not None and held.target == a.id
+    assert store.get(b.id) is None  # nothing written by the losing request
+    other = claim.model_copy(update={"tenant": "t2", "target": b.id})
+    assert store.insert([b], None, other) is None  # keys are per tenant
+
+
+def test_delete_removes_everything_of_a_finished_job_only(store: Store) -> None:
+    job = new_job()
+    claim = IdempotencyClaim(tenant="t1", scope="simulation", key="k", target=job.id, body_hash="h",
+                             created_at=time.time())
+    job.idempotency_key = "k"
+    store.insert([job], None, claim)
+    store.acquire(job.id, "w1", time.time(), 5.0)
+    assert store.delete(job.id) is False  # running: cancel first
+    store.complete(job.id, "w1", time.time(), "{}", {"model.vtu": b"x"})
+    keep = new_job()
+    store.insert([keep])
+    assert store.delete(job.id) is True
+    assert store.get(job.id) is None and store.result(job.id) is None
+    assert store.artifact(job.id, "model.vtu") is None and store.find_dedup("t1", job.dedup_key) is None
+    assert [j.id for j in store.list_jobs("t1", None, None, 10)] == [keep.id]
+    fresh = new_job()
+    assert store.insert([fresh], None, claim.model_copy(update={"target": fresh.id})) is None  # key free again
+    assert store.delete(job.id) is False
+
+
+def test_batch_insert_writes_jobs_and_batch(store: Store) -> None:
+    jobs = [new_job() for _ in range(3)]
+    batch = BatchRecord(id="b1-" + uuid.uuid4().hex, tenant="t1", job_ids=[j.id for j in jobs], created_at=time.time())
+    assert store.insert(jobs, batch) is None
+    got = store.get_batch(batch.id)
+    assert got is not None and got.job_ids == [j.id for j in jobs]
+    assert all(store.get(j.id) is not None for j in jobs)
+
+
+def test_heartbeats(store: Store) -> None:
+    t = time.time()
+    assert store.live_workers(t - 5) == 0
+    store.beat("w1", t)
+    store.beat("w2", t - 10)
+    assert store.live_workers(t - 5) == 1
+    store.beat("w2", t)
+    assert store.live_workers(t - 5) == 2

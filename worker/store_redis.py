@@ -1,0 +1,195 @@
+"""Redis back end of the job store (production; Redis is the broker too).
+
+Keys, all under ``{prefix}:``::
+
+    job:{id}            JSON job record                 result:{id}        JSON result document
+    artifact:{id}:{n}   bytes (model.vtu)               batch:{id}         JSON batch record
+    tenant:{t}          zset job id -> seq (listing)    seq                counter for seq
+    running             zset job id -> lease expiry     queued             zset job id -> enqueued_at
+    dedup:{t}:{key}     id of the succeeded job         idem:{t}:{scope}:{key}  JSON claim, 24 h TTL
+    workers             zset worker id -> last beat
+
+A transition WATCHes the job key, reads, and writes the record, its index entries and any result
+in one MULTI/EXEC; a concurrent write aborts the EXEC and the transition is re-read and retried.
+"""
+
+from __future__ import annotations
+
+import redis
+
+from worker.store import (IDEMPOTENCY_TTL_S, WORKER_FORGET_S, BatchRecord, Change, Completion, IdempotencyClaim,
+                          JobRecord, Store, TERMINAL)
+
+_LIST_CHUNK = 200
+
+
+class RedisStore(Store):
+    def __init__(self, url: str, prefix: str) -> None:
+        self.r = redis.Redis.from_url(url, socket_timeout=10.0, socket_connect_timeout=5.0,
+                                      health_check_interval=30)
+        self.prefix = prefix
+
+    def _k(self, *parts: str) -> str:
+        return ":".join((self.prefix, *parts))
+
+    def ping(self) -> None:
+        self.r.ping()
+
+    def _write(self, pipe: redis.client.Pipeline, job: JobRecord) -> None:
+        """Queue the record and its index entries on a MULTI pipeline."""
+        pipe.set(self._k("job", job.id), job.model_dump_json())
+        if job.status == "running":
+            pipe.zadd(self._k("running"), {job.id: job.lease_expires_at or 0.0})
+        else:
+            pipe.zrem(self._k("running"), job.id)
+        if job.status == "queued":
+            pipe.zadd(self._k("queued"), {job.id: job.enqueued_at})
+        else:
+            pipe.zrem(self._k("queued"), job.id)
+
+    def insert(self, jobs: list[JobRecord], batch: BatchRecord | None = None,
+               claim: IdempotencyClaim | None = None) -> IdempotencyClaim | None:
+        claim_key = None if claim is None else self._k("idem", claim.tenant, claim.scope, claim.key)
+        with self.r.pipeline() as pipe:
+            while True:
+                try:
+                    if claim_key is not None:
+                        pipe.watch(claim_key)
+                        held = pipe.get(claim_key)
+                        if held is not None:
+                            pipe.unwatch()
+                            return IdempotencyClaim.model_validate_json(held)
+                    last = int(self.r.incrby(self._k("seq"), max(len(jobs), 1)))
+                    pipe.multi()
+                    for i, job in enumerate(jobs):
+                        job.seq = last - len(jobs) + 1 + i
+                        self._write(pipe, job)
+                        pipe.zadd(self._k("tenant", job.tenant), {job.id: job.seq})
+                    if batch is not None:
+                        pipe.set(self._k("batch", batch.id), batch.model_dump_json())
+                    if claim is not None and claim_key is not None:
+                        pipe.set(claim_key, claim.model_dump_json(), ex=int(IDEMPOTENCY_TTL_S))
+                    pipe.execute()
+                    return None
+                except redis.WatchError:
+                    continue
+
+    def get(self, job_id: str) -> JobRecord | None:
+        raw = self.r.get(self._k("job", job_id))
+        return None if raw is None else JobRecord.model_validate_json(raw)
+
+    def _cas(self, job_id: str, change: Change, completion: Completion | None) -> JobRecord | None:
+        key = self._k("job", job_id)
+        with self.r.pipeline() as pipe:
+            while True:
+                try:
+                    pipe.watch(key)
+                    raw = pipe.get(key)
+                    new = None if raw is None else change(JobRecord.model_validate_json(raw))
+                    if new is None:
+                        pipe.unwatch()
+                        return None
+                    pipe.multi()
+                    self._write(pipe, new)
+                    if completion is not None:
+                        pipe.set(self._k("result", job_id), completion.document)
+                        for name, data in completion.artifacts.items():
+                            pipe.set(self._k("artifact", job_id, name), data)
+                        pipe.set(self._k("dedup", new.tenant, new.dedup_key), job_id)
+                    pipe.execute()
+                    return new
+                except redis.WatchError:
+                    continue
+
+    def list_jobs(self, tenant: str, status: str | None, before_seq: int | None,
+                  limit: int) -> list[JobRecord]:
+        found: list[JobRecord] = []
+        upper = "+inf" if before_seq is None else f"({before_seq}"
+        while len(found) < limit:
+            pairs = self.r.zrevrangebyscore(self._k("tenant", tenant), upper, "-inf",
+                                            start=0, num=_LIST_CHUNK, withscores=True)
+            if not pairs:
+                break
+            ids = [i.decode() for i, _ in pairs]
+            docs = self.r.mget([self._k("job", i) for i in ids])
+            for raw in docs:
+                if raw is not None:
+                    job = JobRecord.model_validate_json(raw)
+                    if status is None or job.status == status:
+                        found.append(job)
+            upper = f"({int(pairs[-1][1])}"
+        return found[:limit]
+
+    def find_dedup(self, tenant: str, key: str) -> str | None:
+        raw = self.r.get(self._k("dedup", tenant, key))
+        if raw is None:
+            return None
+        job = self.get(raw.decode())
+        return job.id if job is not None and job.status == "succeeded" else None
+
+    def expired_leases(self, now: float) -> list[str]:
+        return [i.decode() for i in self.r.zrangebyscore(self._k("running"), "-inf", f"({now}")]
+
+    def stale_queued(self, before: float) -> list[str]:
+        return [i.decode() for i in self.r.zrangebyscore(self._k("queued"), "-inf", f"({before}")]
+
+    def delete(self, job_id: str) -> bool:
+        key = self._k("job", job_id)
+        with self.r.pipeline() as pipe:
+            while True:
+                try:
+                    pipe.watch(key)
+                    raw = pipe.get(key)
+                    if raw is None:
+                        pipe.unwatch()
+                        return False
+                    job = JobRecord.model_validate_json(raw)
+                    if job.status not in TERMINAL:
+                        pipe.unwatch()
+                        return False
+                    dedup = self._k("dedup", job.tenant, job.dedup_key)
+                    idem = self._k("idem", job.tenant, "simulation", job.idempotency_key or "")
+                    pipe.watch(dedup, idem)
+                    drop = [k for k, v in ((dedup, pipe.get(dedup)), (idem, pipe.get(idem)))
+                            if v is not None and _points_to(k == dedup, v, job_id)]
+                    pipe.multi()
+                    pipe.delete(key, self._k("result", job_id),
+                                *[self._k("artifact", job_id, n) for n in job.artifacts], *drop)
+                    pipe.zrem(self._k("tenant", job.tenant), job_id)
+                    pipe.zrem(self._k("running"), job_id)
+                    pipe.zrem(self._k("queued"), job_id)
+                    pipe.execute()
+                    return True
+                except redis.WatchError:
+                    continue
+
+    def result(self, job_id: str) -> str | None:
+        raw = self.r.get(self._k("result", job_id))
+        return None if raw is None else raw.decode()
+
+    def artifact(self, job_id: str, name: str) -> bytes | None:
+        raw = self.r.get(self._k("artifact", job_id, name))
+        return None if raw is None else bytes(raw)
+
+    def get_batch(self, batch_id: str) -> BatchRecord | None:
+        raw = self.r.get(self._k("batch", batch_id))
+        return None if raw is None else BatchRecord.model_validate_json(raw)
+
+    def beat(self, worker_id: str, now: float) -> None:
+        with self.r.pipeline() as pipe:
+            pipe.zadd(self._k("workers"), {worker_id: now})
+            pipe.zremrangebyscore(self._k("workers"), "-inf", f"({now - WORKER_FORGET_S}")
+            pipe.execute()
+
+    def live_workers(self, since: float) -> int:
+        return int(self.r.zcount(self._k("workers"), since, "+inf"))
+
+    def close(self) -> None:
+        self.r.close()
+
+
+def _points_to(is_dedup: bool, value: bytes, job_id: str) -> bool:
+    """Whether a dedup entry (a bare id) or an idempotency claim (JSON) refers to ``job_id``."""
+    if is_dedup:
+        return value.decode() == job_id
+    return IdempotencyClaim.model_validate_json(value).target == job_id
