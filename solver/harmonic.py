@@ -39,10 +39,10 @@ from typing import Callable, Literal
 import numpy as np
 import scipy.linalg as la
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 from numpy.typing import ArrayLike, NDArray
 
-from solver.errors import AccuracyError, InvalidModelError
+from solver.errors import AccuracyError, InvalidModelError, SolverError
+from solver.linalg import Factor, factorize
 
 STAGE = "harmonic"
 INITIAL_EXPANSION_POINTS = 4
@@ -124,11 +124,13 @@ class _Pencil:
         """F + i w D, (n, 3)."""
         return self.F + 1j * w * self.D
 
-    def factor(self, w: float) -> spla.SuperLU:
-        """Sparse LU of the pencil at w; AccuracyError if it is singular (an undamped resonance)."""
+    def factor(self, w: float) -> Factor:
+        """Sparse LU of the pencil at w (``solver.linalg``: PARDISO on the real equivalent form,
+        measured 6 s against minutes for SuperLU on the coarse hand-arm pencil); AccuracyError if
+        it is singular (an undamped resonance)."""
         try:
-            lu = spla.splu(self.matrix(w), permc_spec="COLAMD")
-        except RuntimeError as exc:
+            lu = factorize(self.matrix(w))
+        except (RuntimeError, SolverError) as exc:
             raise AccuracyError(f"the dynamic stiffness K + i w C - w^2 M is singular at "
                                 f"{w / (2 * np.pi):.6g} Hz ({exc}); an undamped mode sits exactly "
                                 f"at this frequency", stage=STAGE, frequency_hz=w / (2 * np.pi)) from None
@@ -141,9 +143,12 @@ def _column_major_keys(X: sp.csc_matrix) -> NDArray[np.int64]:
     return cols * X.shape[0] + X.indices.astype(np.int64)
 
 
-def _solve(lu: spla.SuperLU, rhs: NDArray[np.complex128], w: float) -> NDArray[np.complex128]:
+def _solve(lu: Factor, rhs: NDArray[np.complex128], w: float) -> NDArray[np.complex128]:
     """lu \\ rhs, refusing a non-finite answer (a numerically singular matrix)."""
-    x = lu.solve(np.ascontiguousarray(rhs, dtype=np.complex128))
+    try:
+        x = lu.solve(np.ascontiguousarray(rhs, dtype=np.complex128))
+    except SolverError:
+        x = np.full(rhs.shape, np.nan)
     if not np.all(np.isfinite(x)):
         raise AccuracyError(f"the direct solve at {w / (2 * np.pi):.6g} Hz gave non-finite values "
                             f"(numerically singular dynamic stiffness)", stage=STAGE,
@@ -232,7 +237,7 @@ def _as_transfer(y: NDArray[np.complex128]) -> NDArray[np.complex128]:
     return y.reshape(*y.shape[:-2], y.shape[-2] // 3, 3, 3)
 
 
-def _direct_at(pencil: _Pencil, out: sp.csr_matrix, w: float) -> tuple[spla.SuperLU, NDArray[np.complex128]]:
+def _direct_at(pencil: _Pencil, out: sp.csr_matrix, w: float) -> tuple[Factor, NDArray[np.complex128]]:
     """Factorisation at w and the exact transfer there, (n_out, 3, 3)."""
     lu = pencil.factor(w)
     return lu, _as_transfer(out @ _solve(lu, pencil.load(w), w))
@@ -251,7 +256,7 @@ def _direct(pencil: _Pencil, out: sp.csr_matrix, freqs: NDArray[np.float64], tra
     return transfer
 
 
-def _arnoldi_moments(pencil: _Pencil, lu: spla.SuperLU, w0: float, steps: int) -> NDArray[np.complex128]:
+def _arnoldi_moments(pencil: _Pencil, lu: Factor, w0: float, steps: int) -> NDArray[np.complex128]:
     """Spanning set of the second-order Krylov space at s0 = i w0, (n, m) complex.
 
     About s0 the pencil is A0 + sigma A1 + sigma^2 A2 (A0 = K + s0 C + s0^2 M, A1 = C + 2 s0 M,
@@ -406,7 +411,7 @@ def _check_candidates(grid: NDArray[np.float64], H_red: NDArray[np.complex128], 
 
 
 def _expand(pencil: _Pencil, out: sp.csr_matrix, basis: NDArray[np.float64], f: float,
-            lu: spla.SuperLU | None) -> tuple[NDArray[np.float64], NDArray[np.complex128]]:
+            lu: Factor | None) -> tuple[NDArray[np.float64], NDArray[np.complex128]]:
     """The basis grown by the real and imaginary parts of the Krylov space at f, and the
     exact transfer at f (n_out, 3, 3) that the same factorisation gives for free."""
     w = 2 * np.pi * f
@@ -450,7 +455,7 @@ def _reduced(pencil: _Pencil, out: sp.csr_matrix, freqs: NDArray[np.float64], to
             continue
         new = _check_candidates(grid, H_grid, eta, set(exact), MIN_CHECKS if first_check else 2, first_check)
         first_check = False
-        factors: dict[float, spla.SuperLU] = {}
+        factors: dict[float, Factor] = {}
         for f in new:
             factors[f], exact[f] = _direct_at(pencil, out, 2 * np.pi * f)
             j = int(np.searchsorted(grid, f))

@@ -83,6 +83,15 @@ def linearise(system: HandArmSystem, state: GripState) -> LinearSystem:
     return LinearSystem(K, C, M, np.asarray(F))
 
 
+def rigid_translation(bodies) -> NDArray[np.float64]:
+    """(n_dof, 3): the reduced unknowns of a unit rigid translation along x, y and z."""
+    L = np.zeros((bodies.n_dof, 3))
+    for e in range(3):
+        L[e:3 * bodies.n_free:3, e] = 1.0
+        L[3 * bodies.n_free + e::6, e] = 1.0
+    return L
+
+
 def output_selector(system: HandArmSystem, names: list[str]) -> tuple[sp.csr_matrix, NDArray[np.int64]]:
     """Rows of the dof map for the x, y, z displacement of each named landmark's skin node."""
     unknown = [name for name in names if name not in system.mesh.landmarks]

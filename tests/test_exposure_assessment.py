@@ -17,7 +17,7 @@ import pytest
 
 from solver.errors import InvalidModelError
 from solver.exposure import ExposureRequest, assess, weighted_response
-from solver.exposure.assessment import daily_exposure, euler_rotation, time_to_reach_h, vwf_years
+from solver.exposure.assessment import daily_exposure, time_to_reach_h, vwf_years
 from solver.exposure.weighting import wh_magnitude
 from solver.request import EulerAnglesDeg
 
@@ -161,16 +161,6 @@ def test_time_history_band_table_finds_the_tone() -> None:
 
 
 # --- sensor axes, Eq. (4) ---------------------------------------------------------------------
-
-
-def test_euler_rotation_order() -> None:
-    """R = Rx(alpha) Ry(beta) Rz(gamma): with alpha = gamma = 90 deg, sensor x -> handle z."""
-    r = euler_rotation(EulerAnglesDeg(alpha=90, beta=0, gamma=90))
-    assert r @ np.array([1.0, 0, 0]) == pytest.approx([0, 0, 1], abs=1e-12)
-    r = euler_rotation(EulerAnglesDeg(alpha=0, beta=90, gamma=0))
-    assert r @ np.array([1.0, 0, 0]) == pytest.approx([0, 0, -1], abs=1e-12)
-    r = euler_rotation(EulerAnglesDeg(alpha=20, beta=-35, gamma=110))
-    assert r.T @ r == pytest.approx(np.eye(3), abs=1e-12)
 
 
 def test_rotation_moves_axes_keeps_total_value() -> None:

@@ -29,27 +29,18 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from solver.excitation import euler_rotation
 from solver.errors import InvalidModelError
 from solver.exposure import bands, weighting
 from solver.exposure.models import (
     ACTION_VALUE_M_S2, LIMIT_VALUE_M_S2, BandTable, ExposureRequest, ExposureResult,
     PointWeighted, Spectrum, Task, TaskResult, ThirdOctave, TimeHistory, TransmittedVibration)
-from solver.request import EulerAnglesDeg
 
 REFERENCE_DURATION_H = 8.0
 """T0 of A(8), ISO 5349-1 Eq. (2)."""
 ANNEX_C_COEFFICIENT_YEARS = 31.8
 ANNEX_C_EXPONENT = -1.06
 """D_y = 31.8 A(8)^-1.06, ISO 5349-1:2001 Annex C Eq. (C.1)."""
-
-
-def euler_rotation(angles: EulerAnglesDeg) -> NDArray[np.float64]:
-    """R = Rx(alpha) Ry(beta) Rz(gamma), Eq. (4), (3, 3); a_handle = R @ a_sensor."""
-    a, b, g = np.radians([angles.alpha, angles.beta, angles.gamma])
-    rx = np.array([[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]])
-    ry = np.array([[np.cos(b), 0, np.sin(b)], [0, 1, 0], [-np.sin(b), 0, np.cos(b)]])
-    rz = np.array([[np.cos(g), -np.sin(g), 0], [np.sin(g), np.cos(g), 0], [0, 0, 1]])
-    return rx @ ry @ rz
 
 
 def daily_exposure(a_hv_m_s2: ArrayLike, duration_h: ArrayLike) -> float:
@@ -144,7 +135,8 @@ _ANALYSES = {"time_history": _time_history, "spectrum": _spectrum, "third_octave
 
 def _task(task: Task) -> TaskResult:
     kind = task.input_kind()
-    rotation = euler_rotation(task.sensor_euler_deg) if task.sensor_euler_deg is not None else None
+    angles = task.sensor_euler_deg
+    rotation = euler_rotation(angles.alpha, angles.beta, angles.gamma) if angles is not None else None
     a_hw, table, error, method = _ANALYSES[kind](getattr(task, kind), rotation)
     a_hv = float(np.sqrt(np.sum(a_hw**2)))
     band_sum = math.sqrt(sum(sum(v * v for v in getattr(table, f"weighted_{ax}_m_s2"))

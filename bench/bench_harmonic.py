@@ -1,0 +1,78 @@
+"""Benchmark of the harmonic sweep against the grip step, reduced against direct (issue 3).
+
+    .venv/bin/python bench/bench_harmonic.py [coarse default]
+
+For each resolution: time of the grip step, of the 500-frequency reduced sweep (1 to 500 Hz,
+1 Hz steps), and of direct solves at a sample of frequencies (extrapolated to 500), with the
+largest relative difference of the same-axis transmissibility between reduced and direct at
+the sampled frequencies. Prints a Markdown table for docs/benchmarks.md.
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import subprocess
+import sys
+import time
+from datetime import date
+from pathlib import Path
+
+import numpy as np
+
+SAMPLE = np.arange(1.0, 501.0, 50.0)
+
+
+def _one(resolution: str) -> dict:
+    from solver import excitation
+    from solver.grip import GripSolver
+    from solver.harmonic import frequency_response
+    from solver.linearise import linearise, output_selector
+    from solver.mesh import build_mesh
+    from solver.request import OUTPUT_POINTS, SimulationRequest
+    from solver.system import HandArmSystem
+
+    req = SimulationRequest.model_validate({"grip_force_n": 30, "mesh": {"resolution": resolution}})
+    system = HandArmSystem(build_mesh(req.hand, req.handle, req.posture, resolution), req.parameters())
+    t0 = time.perf_counter()
+    state = GripSolver(system, 30.0).run()
+    t_grip = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    lin = linearise(system, state)
+    t_lin = time.perf_counter() - t0
+    selector, _ = output_selector(system, list(OUTPUT_POINTS))
+    grid = np.arange(1.0, 501.0)
+    t0 = time.perf_counter()
+    red = frequency_response(lin.K, lin.C, lin.M, lin.F, selector, grid, method="reduced")
+    t_red = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    direct = frequency_response(lin.K, lin.C, lin.M, lin.F, selector, SAMPLE, method="direct")
+    t_dir = (time.perf_counter() - t0) * len(grid) / len(SAMPLE)
+    T_red = excitation.transmissibility(red.transfer)[np.isin(grid, SAMPLE)]
+    T_dir = excitation.transmissibility(direct.transfer)
+    err = float(np.max(np.abs(T_red - T_dir) / np.maximum(T_dir, 1e-3 * T_dir.max())))
+    return {"resolution": resolution, "dofs": system.n_dof, "grip_s": t_grip, "linearise_s": t_lin,
+            "reduced_s": t_red, "basis": red.basis_size, "direct_500_s": t_dir, "max_rel_diff": err,
+            "fell_back": red.fell_back_to_direct}
+
+
+def main(argv: list[str]) -> None:
+    if argv[:1] == ["--one"]:
+        print(json.dumps(_one(argv[1])))
+        return
+    rows = []
+    for res in argv or ["coarse", "default"]:
+        out = subprocess.run([sys.executable, __file__, "--one", res], capture_output=True, text=True, check=True)
+        rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
+    print(f"machine: {platform.node()} {platform.machine()}, {__import__('os').cpu_count()} cores; date {date.today()}\n")
+    print("| resolution | dofs | grip s | linearise s | reduced sweep s (basis) | direct 500 s (extrapolated) "
+          "| max rel. diff reduced vs direct |")
+    print("|---|---|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['resolution']} | {r['dofs']} | {r['grip_s']:.0f} | {r['linearise_s']:.1f} | "
+              f"{r['reduced_s']:.0f} ({r['basis']}) | {r['direct_500_s']:.0f} | {r['max_rel_diff']:.2e} |")
+
+
+if __name__ == "__main__":
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+    main(sys.argv[1:])
