@@ -1,7 +1,7 @@
 """The OpenAPI spec of the app as YAML: what ``openapi.yaml`` holds (``havsim openapi`` writes it).
 
 The spec does not depend on the environment: the app is built on throwaway settings (an
-embedded store in a temporary directory and a placeholder key) only to ask it for its schema.
+embedded store in a temporary directory and a throwaway key) only to ask it for its schema.
 """
 
 from __future__ import annotations

@@ -9,12 +9,10 @@ Markdown table to paste into docs/benchmarks.md with the machine and date.
 from __future__ import annotations
 
 import json
-import platform
 import resource
-import subprocess
 import sys
+from pathlib import Path
 import time
-from datetime import date
 
 import numpy as np
 import scipy.sparse.linalg as spla
@@ -79,15 +77,13 @@ def _linear_solvers(K) -> dict[str, float]:
 
 
 def main(argv: list[str]) -> None:
+    from _runs import machine_line, per_resolution
+
     if argv[:1] == ["--one"]:
         print(json.dumps(_one(argv[1])))
         return
-    rows = []
-    for res in argv or ["coarse", "default"]:
-        out = subprocess.run([sys.executable, __file__, "--one", res], capture_output=True, text=True, check=True)
-        rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
-    print(f"machine: {platform.node()} {platform.processor() or platform.machine()}, "
-          f"{__import__('os').cpu_count()} cores; date {date.today()}\n")
+    rows = per_resolution(__file__, argv or ["coarse", "default"])
+    print(machine_line())
     print("| resolution | nodes | tets | dofs | mesh s | grip s | Newton its | max RSS MB |")
     print("|---|---|---|---|---|---|---|---|")
     for r in rows:
@@ -102,5 +98,6 @@ def main(argv: list[str]) -> None:
 
 
 if __name__ == "__main__":
-    sys.path.insert(0, str(__import__("pathlib").Path(__file__).resolve().parent.parent))
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
     main(sys.argv[1:])

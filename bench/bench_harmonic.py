@@ -11,11 +11,8 @@ the sampled frequencies. Prints a Markdown table for docs/benchmarks.md.
 from __future__ import annotations
 
 import json
-import platform
-import subprocess
 import sys
 import time
-from datetime import date
 from pathlib import Path
 
 import numpy as np
@@ -57,14 +54,13 @@ def _one(resolution: str) -> dict:
 
 
 def main(argv: list[str]) -> None:
+    from _runs import machine_line, per_resolution
+
     if argv[:1] == ["--one"]:
         print(json.dumps(_one(argv[1])))
         return
-    rows = []
-    for res in argv or ["coarse", "default"]:
-        out = subprocess.run([sys.executable, __file__, "--one", res], capture_output=True, text=True, check=True)
-        rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
-    print(f"machine: {platform.node()} {platform.machine()}, {__import__('os').cpu_count()} cores; date {date.today()}\n")
+    rows = per_resolution(__file__, argv or ["coarse", "default"])
+    print(machine_line())
     print("| resolution | dofs | grip s | linearise s | reduced sweep s (basis) | direct 500 s (extrapolated) "
           "| max rel. diff reduced vs direct |")
     print("|---|---|---|---|---|---|---|")
@@ -75,4 +71,5 @@ def main(argv: list[str]) -> None:
 
 if __name__ == "__main__":
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
     main(sys.argv[1:])

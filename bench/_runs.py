@@ -1,0 +1,23 @@
+"""Shared by the benchmark scripts: one process per resolution, and the machine line."""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import subprocess
+import sys
+from datetime import date
+
+
+def per_resolution(script: str, resolutions: list[str]) -> list[dict]:
+    """Run ``script --one RES`` in its own process per resolution; its last stdout line is JSON."""
+    rows = []
+    for res in resolutions:
+        out = subprocess.run([sys.executable, script, "--one", res], capture_output=True, text=True, check=True)
+        rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
+    return rows
+
+
+def machine_line() -> str:
+    return f"machine: {platform.node()} {platform.machine()}, {os.cpu_count()} cores; date {date.today()}\n"
