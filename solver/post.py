@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from solver.export.vtu import write_vtu
 from solver.grip import GripSettings, GripState
 from solver.handarm import SKIN_GROUPS, TISSUE_REGIONS
 from solver.result import CONTACT_GROUPS, FINGERS, FingerContact, GripResult, JointMoments, PressureMap, StepLog
@@ -51,8 +52,6 @@ def grip_result(system: HandArmSystem, state: GripState, requested_n: float, set
 
 def model_vtu(system: HandArmSystem, state: GripState) -> bytes:
     """The gripped model for ParaView: displacement, contact pressure and log strain fields."""
-    from solver.export.vtu import write_vtu
-
     mesh = system.mesh
     return write_vtu(mesh, state.u,
                      point_data={"contact_pressure_kpa": system.contact.nodal_pressure(state.contact) / 1e3},

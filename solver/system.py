@@ -29,9 +29,6 @@ from solver.parameters import Parameters
 from solver.result import FINGERS
 from solver.rigid import RigidBodies
 
-HAND_GROUPS = tuple(g for g in SKIN_GROUPS if g != "arm")
-"""Skin groups that may touch the handle: the contact surfaces of MODEL.md 1."""
-
 SELF_CONTACT_PAIRS = (("thumb", "index"), ("index", "middle"), ("middle", "ring"), ("ring", "little"))
 """Neighbouring digits that may press on each other (self-contact of the hand)."""
 
