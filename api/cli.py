@@ -5,7 +5,8 @@ unset it uses the key kept in ``HAVSIM_DATA_DIR/api_key`` (making one the first 
 prints it. ``havsim worker [--concurrency N] [--name NAME]`` runs a Celery worker on the
 configured broker. ``havsim openapi [--output FILE]`` writes the app's OpenAPI spec as YAML.
 ``havsim simulate|export-inp|export-vtu ...`` run the solver locally (``solver.cli``) and
-``havsim exposure ...`` the ISO 5349-1 exposure assessment (``solver.exposure.cli``).
+``havsim exposure ...`` the ISO 5349-1 exposure assessment (``solver.exposure.cli``), ``havsim
+calibrate CONFIG`` a parameter fit with the FE model as forward model (``solver.calibration``).
 """
 
 from __future__ import annotations
@@ -29,6 +30,11 @@ def _solver(argv: list[str]) -> int:
 def _exposure(argv: list[str]) -> int:
     from solver.exposure.cli import main as exposure_main
     return int(exposure_main(argv[1:]) or 0)
+
+
+def _calibrate(argv: list[str]) -> int:
+    from solver.calibration import main as calibrate_main
+    return int(calibrate_main(argv[1:]) or 0)
 
 
 def ensure_api_key(data_dir: Path) -> str | None:
@@ -95,7 +101,8 @@ def write_openapi(args: argparse.Namespace) -> int:
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="havsim", description="Hand-arm vibration simulation service",
                                 epilog="Also: havsim simulate|export-inp|export-vtu ... (the solver, locally) and "
-                                       "havsim exposure ... (ISO 5349-1 daily exposure); each takes --help.")
+                                       "havsim exposure ... (ISO 5349-1 daily exposure) and havsim calibrate CONFIG "
+                                       "(parameter fit); each takes --help.")
     sub = p.add_subparsers(dest="command", required=True)
     s = sub.add_parser("serve", help="run the HTTP API")
     s.add_argument("--host", default="127.0.0.1")
@@ -113,7 +120,8 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
-DISPATCH: dict[str, Callable[[list[str]], int]] = {**{c: _solver for c in SOLVER_COMMANDS}, "exposure": _exposure}
+DISPATCH: dict[str, Callable[[list[str]], int]] = {**{c: _solver for c in SOLVER_COMMANDS}, "exposure": _exposure,
+                                                   "calibrate": _calibrate}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -114,3 +114,28 @@ def measured_response(transfer: ArrayLike, frequencies_hz: ArrayLike, spectrum: 
     H = interpolate_transfer(transfer, frequencies_hz, spectrum.frequencies_hz)
     vector = np.abs(np.einsum("fnre,fe->fnr", H, a_model))
     return a_model, vector, np.sqrt(np.sum(vector ** 2, axis=2))
+
+
+def principal_resonance_hz(frequencies_hz: ArrayLike, magnitude: ArrayLike,
+                           band_hz: tuple[float, float] = (3.0, 100.0)) -> float:
+    """Frequency of the largest local maximum of a spectrum inside ``band_hz`` (MODEL.md 6).
+
+    ``frequencies_hz`` (nf,) uniformly spaced, ``magnitude`` (nf,). The peak is refined by a
+    parabola through the log-magnitudes of the grid maximum and its two neighbours, so it moves
+    continuously with the model's parameters (what a calibration's finite differences need)
+    instead of in steps of the grid. A spectrum without an interior local maximum in the band
+    has no resonance there: InvalidModelError.
+    """
+    f = np.asarray(frequencies_hz, dtype=float)
+    y = np.log(np.maximum(np.asarray(magnitude, dtype=float), 1e-300))
+    if f.ndim != 1 or y.shape != f.shape or f.size < 3 or np.ptp(np.diff(f)) > 1e-9 * f[-1]:
+        raise InvalidModelError("principal resonance needs a uniform frequency grid of at least 3 points")
+    interior = np.arange(1, f.size - 1)
+    local_max = interior[(y[interior] > y[interior - 1]) & (y[interior] >= y[interior + 1])
+                         & (f[interior] >= band_hz[0]) & (f[interior] <= band_hz[1])]
+    if local_max.size == 0:
+        raise InvalidModelError(f"no resonance peak between {band_hz[0]} and {band_hz[1]} Hz")
+    j = local_max[np.argmax(y[local_max])]
+    curvature = y[j - 1] - 2.0 * y[j] + y[j + 1]
+    shift = 0.5 * (y[j - 1] - y[j + 1]) / curvature if curvature < 0 else 0.0
+    return float(f[j] + shift * (f[j + 1] - f[j]))

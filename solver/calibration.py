@@ -1,0 +1,366 @@
+"""Calibration as a tool (MODEL.md 5): fit chosen parameters, within bounds, to reference data,
+with the FE model itself as the forward model.
+
+A configuration (JSON, ``CalibrationConfig``) names a base parameter set, the variables to fit,
+the mesh resolution and the targets: per-finger peak contact pressure against grip force
+(Table 4 style) and the principal arm resonance at a grip force. Each variable is a factor on
+one or more base parameters (``arm_tissue_c10_kpa`` and ``arm_tissue_c01_kpa`` together keep
+their ratio), bounded in a physically reasonable range the configuration states and justifies.
+
+The fit is bounded nonlinear least squares (``scipy.optimize.least_squares``, dogbox: unlike
+trust-region reflective it moves off a bound it starts on) on relative residuals ``(model - data) / data``; each factor is optimised as
+``log(factor)`` mapped onto [0, 1] between its bounds, so finite-difference steps are relative
+and comparable across variables. A forward evaluation that fails (a grip that does not
+converge) is recorded in the report and costs the optimiser a residual of ``FAILED_RESIDUAL``
+per target, steering it away; it is never reported as a fit.
+
+The result is a fit report (data, start, result, residuals, evaluations, time; JSON and
+Markdown) and a named, versioned parameter set file that the solver loads by name.
+
+    havsim calibrate CONFIG.json [--out-dir solver/parameter_sets] [--report-dir docs/calibration]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Protocol
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+from scipy.optimize import least_squares
+
+from solver import excitation, parameters, pipeline
+from solver.errors import SolverError
+from solver.request import OUTPUT_POINTS, SimulationRequest
+from solver.result import FINGERS, SimulationResult
+
+ARM_POINTS = ("shoulder", "upper_arm", "forearm", "wrist")
+REPORT_DIR = Path(__file__).resolve().parent.parent / "docs" / "calibration"
+FAILED_RESIDUAL = 10.0
+"""Relative residual charged per target when a forward evaluation fails."""
+DIFF_STEP = 0.02
+"""Finite-difference step of the Jacobian, as a fraction of each variable's log range."""
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class Variable(_Strict):
+    """A factor on base parameters, fitted within ``bounds`` (the base values are factor 1)."""
+
+    parameters: list[str] = Field(min_length=1)
+    bounds: tuple[float, float] = Field(description="lower and upper factor, 0 < lower <= 1 <= upper")
+    rationale: str = Field(min_length=1, description="why these bounds are physically reasonable")
+
+    @model_validator(mode="after")
+    def _bounds(self) -> "Variable":
+        lo, hi = self.bounds
+        if not 0 < lo <= 1 <= hi or lo == hi:
+            raise ValueError(f"bounds {list(self.bounds)} must satisfy 0 < lower <= 1 <= upper, lower < upper")
+        return self
+
+
+class PressureTarget(_Strict):
+    """Measured peak contact pressure per finger at one grip force, kPa (Table 4)."""
+
+    grip_force_n: float = Field(gt=0)
+    peak_pressure_kpa: dict[str, float] = Field(min_length=1)
+
+    @model_validator(mode="after")
+    def _fingers(self) -> "PressureTarget":
+        unknown = sorted(set(self.peak_pressure_kpa) - set(FINGERS))
+        if unknown:
+            raise ValueError(f"unknown finger(s) {unknown}; known: {list(FINGERS)}")
+        if min(self.peak_pressure_kpa.values()) <= 0:
+            raise ValueError("peak pressures must be positive")
+        return self
+
+
+class ResonanceTarget(_Strict):
+    """Principal resonance (peak of the rss transmissibility in ``band_hz``) at each point."""
+
+    grip_force_n: float = Field(gt=0)
+    frequency_hz: float = Field(gt=0)
+    points: list[str] = Field(default_factory=lambda: list(ARM_POINTS), min_length=1)
+    band_hz: tuple[float, float] = (3.0, 60.0)
+    frequency_step_hz: float = Field(0.5, gt=0, le=5)
+    weight: float = Field(1.0, gt=0)
+
+    @model_validator(mode="after")
+    def _points(self) -> "ResonanceTarget":
+        unknown = sorted(set(self.points) - set(OUTPUT_POINTS))
+        if unknown:
+            raise ValueError(f"unknown output point(s) {unknown}")
+        if not 0 < self.band_hz[0] < self.frequency_hz < self.band_hz[1] <= 500:
+            raise ValueError("band_hz must bracket frequency_hz within (0, 500] Hz")
+        return self
+
+    def frequencies_hz(self) -> list[float]:
+        lo, hi = self.band_hz
+        return np.arange(max(1.0, lo - self.frequency_step_hz), hi + 1.5 * self.frequency_step_hz,
+                         self.frequency_step_hz).round(6).tolist()
+
+
+class CalibrationConfig(_Strict):
+    name: str = Field(pattern=r"^[a-z0-9_]+$")
+    version: str = Field("1", min_length=1)
+    description: str = ""
+    base_set: str = "wang2022"
+    resolution: str = "coarse"
+    variables: dict[str, Variable] = Field(min_length=1)
+    pressure_targets: list[PressureTarget] = Field(default_factory=list)
+    resonance_targets: list[ResonanceTarget] = Field(default_factory=list)
+    max_evaluations: int = Field(40, ge=1, le=1000)
+
+    @model_validator(mode="after")
+    def _check(self) -> "CalibrationConfig":
+        known = parameters.load_set(self.base_set).parameters.model_dump()
+        for name, var in self.variables.items():
+            unknown = sorted(set(var.parameters) - set(known))
+            if unknown:
+                raise ValueError(f"variables.{name}: unknown parameter(s) {unknown}")
+        fitted = [p for v in self.variables.values() for p in v.parameters]
+        if len(fitted) != len(set(fitted)):
+            raise ValueError("a parameter appears in more than one variable")
+        if not self.pressure_targets and not self.resonance_targets:
+            raise ValueError("give pressure_targets and/or resonance_targets")
+        return self
+
+    def base_values(self) -> dict[str, float]:
+        return parameters.load_set(self.base_set).parameters.model_dump()
+
+    def overrides(self, factors: dict[str, float]) -> dict[str, float]:
+        """Parameter values for the given factor of each variable."""
+        base = self.base_values()
+        return {p: base[p] * factors[name] for name, var in self.variables.items() for p in var.parameters}
+
+
+@dataclass
+class Predictions:
+    """What the forward model says for the targets: ``pressure_kpa[i][finger]`` per pressure
+    target, ``resonance_hz[i][point]`` per resonance target."""
+
+    pressure_kpa: list[dict[str, float]]
+    resonance_hz: list[dict[str, float]]
+
+
+class ForwardModel(Protocol):
+    def __call__(self, overrides: dict[str, float]) -> Predictions: ...
+
+
+@dataclass
+class FEForwardModel:
+    """The FE model (``solver.pipeline.run``) at the configuration's resolution: one grip per
+    distinct grip force, with the harmonic step where a resonance target needs it."""
+
+    config: CalibrationConfig
+
+    def request(self, force: float, overrides: dict[str, float]) -> SimulationRequest:
+        resonance = [t for t in self.config.resonance_targets if t.grip_force_n == force]
+        body = {"grip_force_n": force, "mesh": {"resolution": self.config.resolution},
+                "materials": {"parameter_set": self.config.base_set, "overrides": overrides},
+                "analyses": ["grip", "harmonic"] if resonance else ["grip"]}
+        if resonance:
+            points = sorted({p for t in resonance for p in t.points})
+            freqs = sorted({f for t in resonance for f in t.frequencies_hz()})
+            body["harmonic"] = {"frequencies_hz": freqs, "output_points": points}
+        return SimulationRequest.model_validate(body)
+
+    def __call__(self, overrides: dict[str, float]) -> Predictions:
+        forces = sorted({t.grip_force_n for t in self.config.pressure_targets}
+                        | {t.grip_force_n for t in self.config.resonance_targets})
+        results = {f: pipeline.run(self.request(f, overrides)).result for f in forces}
+        return predictions_of(self.config, results)
+
+
+def predictions_of(config: CalibrationConfig, results: dict[float, SimulationResult]) -> Predictions:
+    """Read the targets' quantities off simulation results keyed by grip force."""
+    pressures = [{f: results[t.grip_force_n].grip.fingers[f].max_pressure_kpa for f in t.peak_pressure_kpa}
+                 for t in config.pressure_targets]
+    resonances = []
+    for t in config.resonance_targets:
+        h = results[t.grip_force_n].harmonic
+        resonances.append({p: excitation.principal_resonance_hz(h.frequencies_hz, h.points[p].transmissibility.rss,
+                                                                t.band_hz) for p in t.points})
+    return Predictions(pressures, resonances)
+
+
+class _BudgetSpent(Exception):
+    """The configuration's ``max_evaluations`` forward evaluations are spent."""
+
+
+@dataclass
+class Calibration:
+    """Residuals of one configuration and the bounded least-squares fit of its variables."""
+
+    config: CalibrationConfig
+    forward: ForwardModel
+    log: Callable[[str], None] = print
+    evaluations: list[dict] = field(default_factory=list)
+    _memo: dict[bytes, np.ndarray] = field(default_factory=dict, repr=False)
+
+    @property
+    def names(self) -> list[str]:
+        return list(self.config.variables)
+
+    def factors(self, x01: np.ndarray) -> dict[str, float]:
+        """[0, 1] per variable -> factor, log-uniform between the bounds."""
+        out = {}
+        for name, x in zip(self.names, np.asarray(x01, dtype=float)):
+            lo, hi = self.config.variables[name].bounds
+            out[name] = float(lo * (hi / lo) ** np.clip(x, 0.0, 1.0))
+        return out
+
+    def start(self) -> np.ndarray:
+        """The base set (every factor 1) in [0, 1] coordinates."""
+        return np.array([np.log(1.0 / v.bounds[0]) / np.log(v.bounds[1] / v.bounds[0])
+                         for v in self.config.variables.values()])
+
+    def residual_vector(self, pred: Predictions) -> np.ndarray:
+        """Relative residuals: pressures per target and finger, then resonances per target and point."""
+        r = [(pred.pressure_kpa[i][f] - v) / v
+             for i, t in enumerate(self.config.pressure_targets) for f, v in t.peak_pressure_kpa.items()]
+        r += [t.weight * (pred.resonance_hz[i][p] - t.frequency_hz) / t.frequency_hz
+              for i, t in enumerate(self.config.resonance_targets) for p in t.points]
+        return np.asarray(r)
+
+    def n_residuals(self) -> int:
+        return (sum(len(t.peak_pressure_kpa) for t in self.config.pressure_targets)
+                + sum(len(t.points) for t in self.config.resonance_targets))
+
+    def residuals(self, x01: np.ndarray) -> np.ndarray:
+        factors = self.factors(x01)
+        t0 = time.perf_counter()
+        record: dict = {"factors": factors}
+        try:
+            pred = self.forward(self.config.overrides(factors))
+            r = self.residual_vector(pred)
+            record.update(predictions={"pressure_kpa": pred.pressure_kpa, "resonance_hz": pred.resonance_hz},
+                          residuals=r.tolist(), rms_relative_error=float(np.sqrt(np.mean(r ** 2))))
+        except SolverError as exc:
+            r = np.full(self.n_residuals(), FAILED_RESIDUAL)
+            record.update(failed=f"{type(exc).__name__} at stage {exc.stage}: {exc.message}")
+        record["elapsed_s"] = round(time.perf_counter() - t0, 2)
+        self.evaluations.append(record)
+        status = record.get("failed") or f"rms relative error {record['rms_relative_error']:.4f}"
+        self.log(f"calibrate: evaluation {len(self.evaluations)}: {status} at "
+                 + ", ".join(f"{k}={v:.4g}" for k, v in factors.items()))
+        return r
+
+    def jacobian(self, x01: np.ndarray) -> np.ndarray:
+        """Forward differences with an absolute step ``DIFF_STEP`` in [0, 1] coordinates, taken
+        inwards at an upper bound. (scipy's relative steps vanish at a variable whose start lies
+        on its lower bound, x = 0.) The residual at ``x01`` itself is the optimiser's last call."""
+        r0 = self._cached(x01)
+        jac = np.empty((r0.size, x01.size))
+        for j in range(x01.size):
+            h = DIFF_STEP if x01[j] + DIFF_STEP <= 1.0 else -DIFF_STEP
+            x = x01.copy()
+            x[j] += h
+            jac[:, j] = (self._cached(x) - r0) / h
+        return jac
+
+    def _cached(self, x01: np.ndarray) -> np.ndarray:
+        key = np.asarray(x01, dtype=float).tobytes()
+        if key not in self._memo:
+            if len(self.evaluations) >= self.config.max_evaluations:
+                raise _BudgetSpent
+            self._memo[key] = self.residuals(x01)
+        return self._memo[key]
+
+    def run(self) -> dict:
+        """Fit, and return the report (a JSON-ready dict)."""
+        t0 = time.perf_counter()
+        try:
+            fit = least_squares(self._cached, self.start(), jac=self.jacobian, bounds=(0.0, 1.0), method="dogbox")
+            status, message = int(fit.status), str(fit.message)
+        except _BudgetSpent:
+            status, message = 0, f"stopped after max_evaluations = {self.config.max_evaluations} forward evaluations"
+        done = [e for e in self.evaluations if "failed" not in e]
+        if not done:
+            raise RuntimeError("calibration: every forward evaluation failed; see the log")
+        best = min(done, key=lambda e: e["rms_relative_error"])
+        start = self.evaluations[0]
+        return {"config": self.config.model_dump(mode="json"),
+                "start": {"factors": start["factors"], "rms_relative_error": start.get("rms_relative_error"),
+                          "predictions": start.get("predictions")},
+                "result": {"factors": best["factors"], "parameters": self.config.overrides(best["factors"]),
+                           "rms_relative_error": best["rms_relative_error"],
+                           "predictions": best["predictions"], "residuals": best["residuals"]},
+                "optimizer": {"method": "scipy.optimize.least_squares (dogbox)", "status": status,
+                              "message": message, "evaluations": len(self.evaluations)},
+                "evaluations": self.evaluations, "elapsed_s": round(time.perf_counter() - t0, 1)}
+
+
+def parameter_set_from_report(report: dict) -> parameters.ParameterSet:
+    """The fitted parameter set, with a source line per fitted parameter."""
+    cfg = CalibrationConfig.model_validate(report["config"])
+    base = parameters.load_set(cfg.base_set)
+    fitted = report["result"]["parameters"]
+    merged = parameters.Parameters.model_validate({**base.parameters.model_dump(), **fitted})
+    sources = dict(base.sources)
+    for name, var in cfg.variables.items():
+        factor = report["result"]["factors"][name]
+        for p in var.parameters:
+            sources[p] = (f"havsim calibrate {cfg.name} v{cfg.version}: {cfg.base_set} x {factor:.4g}, "
+                          f"fitted within x{list(var.bounds)}: {var.rationale}")
+    return parameters.ParameterSet(name=cfg.name, version=cfg.version,
+                                   description=cfg.description or f"calibrated from {cfg.base_set}",
+                                   sources=sources, parameters=merged)
+
+
+def report_markdown(report: dict) -> str:
+    """A readable fit report: data, start, result, residuals, evaluations, time."""
+    cfg = CalibrationConfig.model_validate(report["config"])
+    lines = [f"# Calibration `{cfg.name}` v{cfg.version}", "", cfg.description, "",
+             f"Base set `{cfg.base_set}`, mesh `{cfg.resolution}`, {report['optimizer']['evaluations']} "
+             f"forward evaluations in {report['elapsed_s']:.0f} s; optimiser: {report['optimizer']['message']}", "",
+             "| variable | parameters | bounds (factor) | start | result | why these bounds |", "|---|---|---|---|---|---|"]
+    for name, var in cfg.variables.items():
+        lines.append(f"| {name} | {', '.join(var.parameters)} | {var.bounds[0]:g} to {var.bounds[1]:g} | 1 | "
+                     f"{report['result']['factors'][name]:.4g} | {var.rationale} |")
+    lines += ["", "| target | data | start | result |", "|---|---|---|---|"]
+    start, result = report["start"]["predictions"] or {}, report["result"]["predictions"]
+    for i, t in enumerate(cfg.pressure_targets):
+        for f, v in t.peak_pressure_kpa.items():
+            s = start["pressure_kpa"][i][f] if start else float("nan")
+            lines.append(f"| peak pressure {f}, {t.grip_force_n:g} N, kPa | {v:g} | {s:.1f} | "
+                         f"{result['pressure_kpa'][i][f]:.1f} |")
+    for i, t in enumerate(cfg.resonance_targets):
+        for p in t.points:
+            s = start["resonance_hz"][i][p] if start else float("nan")
+            lines.append(f"| principal resonance {p}, {t.grip_force_n:g} N, Hz | {t.frequency_hz:g} | {s:.2f} | "
+                         f"{result['resonance_hz'][i][p]:.2f} |")
+    lines += ["", f"rms relative error: start {report['start']['rms_relative_error']}, result "
+                  f"{report['result']['rms_relative_error']:.4f}", ""]
+    return "\n".join(lines)
+
+
+def main(argv: list[str]) -> int:
+    ap = argparse.ArgumentParser(prog="havsim calibrate", description=__doc__.splitlines()[0])
+    ap.add_argument("config", help="calibration configuration JSON (see solver/calibration.py)")
+    ap.add_argument("--out-dir", default=str(parameters.PARAMETER_SET_DIR), help="where the parameter set goes")
+    ap.add_argument("--report-dir", default=str(REPORT_DIR), help="where NAME.fit.json and NAME.md go")
+    args = ap.parse_args(argv)
+    try:
+        config = CalibrationConfig.model_validate_json(Path(args.config).read_text())
+    except (OSError, ValueError) as exc:
+        print(f"havsim calibrate: {args.config}: {exc}", file=sys.stderr)
+        return 2
+    report = Calibration(config, FEForwardModel(config), lambda s: print(s, file=sys.stderr, flush=True)).run()
+    pset = parameter_set_from_report(report)
+    out = Path(args.out_dir) / f"{pset.name}.json"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(pset.model_dump_json(indent=2) + "\n")
+    report_dir = Path(args.report_dir)
+    report_dir.mkdir(parents=True, exist_ok=True)
+    (report_dir / f"{pset.name}.fit.json").write_text(json.dumps(report, indent=1) + "\n")
+    (report_dir / f"{pset.name}.md").write_text(report_markdown(report))
+    print(f"parameter set {pset.name} v{pset.version} written to {out}; report in {report_dir}", file=sys.stderr)
+    return 0
