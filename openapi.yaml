@@ -573,13 +573,114 @@ paths:
   /v1/exposure:
     post:
       summary: Daily exposure A(8) per ISO 5349-1 (synchronous)
+      description: 'Body: an ExposureRequest as JSON, or one task''s measured time history as CSV (Content-Type:
+        text/csv) with the task''s parameters as query parameters: duration_h (required), name, sampling_rate_hz
+        (unless the file has a time column), sensor_euler_deg=ALPHA,BETA,GAMMA, lowest_band_hz, highest_band_hz,
+        and x_column, y_column, z_column, time_column for header names that are not recognised (docs/exposure.md).'
       operationId: exposure_v1_exposure_post
-      requestBody:
-        content:
-          application/json:
-            schema:
-              $ref: '#/components/schemas/ExposureRequest'
-        required: true
+      security:
+      - HTTPBearer: []
+      parameters:
+      - name: name
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: string
+          - type: 'null'
+          description: 'text/csv only: task name (default ''task'')'
+          title: Name
+        description: 'text/csv only: task name (default ''task'')'
+      - name: duration_h
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: number
+          - type: 'null'
+          description: 'text/csv only: the task''s daily exposure time, h (required)'
+          title: Duration H
+        description: 'text/csv only: the task''s daily exposure time, h (required)'
+      - name: sampling_rate_hz
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: number
+          - type: 'null'
+          description: 'text/csv only: Hz; default: from the file''s time column'
+          title: Sampling Rate Hz
+        description: 'text/csv only: Hz; default: from the file''s time column'
+      - name: sensor_euler_deg
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: string
+          - type: 'null'
+          description: 'text/csv only: sensor angles ALPHA,BETA,GAMMA, deg, Eq. (4)'
+          title: Sensor Euler Deg
+        description: 'text/csv only: sensor angles ALPHA,BETA,GAMMA, deg, Eq. (4)'
+      - name: lowest_band_hz
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: number
+          - type: 'null'
+          description: 'text/csv only: lowest band, <= 6.3 (default)'
+          title: Lowest Band Hz
+        description: 'text/csv only: lowest band, <= 6.3 (default)'
+      - name: highest_band_hz
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: number
+          - type: 'null'
+          description: 'text/csv only: highest band, >= 1250 (default)'
+          title: Highest Band Hz
+        description: 'text/csv only: highest band, >= 1250 (default)'
+      - name: x_column
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: string
+          - type: 'null'
+          description: 'text/csv only: header of the x column, if unrecognised'
+          title: X Column
+        description: 'text/csv only: header of the x column, if unrecognised'
+      - name: y_column
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: string
+          - type: 'null'
+          description: 'text/csv only: header of the y column, if unrecognised'
+          title: Y Column
+        description: 'text/csv only: header of the y column, if unrecognised'
+      - name: z_column
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: string
+          - type: 'null'
+          description: 'text/csv only: header of the z column, if unrecognised'
+          title: Z Column
+        description: 'text/csv only: header of the z column, if unrecognised'
+      - name: time_column
+        in: query
+        required: false
+        schema:
+          anyOf:
+          - type: string
+          - type: 'null'
+          description: 'text/csv only: header of the time column, if unrecognised'
+          title: Time Column
+        description: 'text/csv only: header of the time column, if unrecognised'
       responses:
         '200':
           description: 'The assessment; with Accept: text/csv the band tables'
@@ -589,34 +690,54 @@ paths:
                 $ref: '#/components/schemas/ExposureResult'
             text/csv: {}
         '401':
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
           description: Unauthorized
-          content:
-            application/problem+json: {}
-            application/json:
-              schema:
-                $ref: '#/components/schemas/Problem'
         '404':
+          content:
+            application/problem+json: {}
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
           description: Not Found
-          content:
-            application/problem+json: {}
-            application/json:
-              schema:
-                $ref: '#/components/schemas/Problem'
         '422':
-          description: Unprocessable Entity
           content:
             application/problem+json: {}
             application/json:
               schema:
                 $ref: '#/components/schemas/Problem'
+          description: Unprocessable Entity
         '413':
-          description: Request Entity Too Large
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/Problem'
-      security:
-      - HTTPBearer: []
+          description: Request Entity Too Large
+        '415':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Unsupported Media Type
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/ExposureRequest'
+          text/csv:
+            schema:
+              type: string
+            example: 'time [s],x [m/s^2],y [m/s^2],z [m/s^2]
+
+              0.00000,0.12,-0.40,9.87
+
+              0.00025,0.98,-1.02,10.31
+
+              '
   /healthz:
     get:
       summary: The API process is up
@@ -760,44 +881,29 @@ components:
       title: BatchCreate
       description: Many simulation requests submitted together (a grip-force sweep, say).
     EulerAnglesDeg:
+      additionalProperties: false
+      description: 'Sensor orientation, Eq. (4): R = Rx(alpha) Ry(beta) Rz(gamma), degrees.'
       properties:
         alpha:
-          type: number
+          default: 0.0
           maximum: 180.0
           minimum: -180.0
           title: Alpha
-          default: 0.0
-        beta:
           type: number
+        beta:
+          default: 0.0
           maximum: 180.0
           minimum: -180.0
           title: Beta
-          default: 0.0
-        gamma:
           type: number
+        gamma:
+          default: 0.0
           maximum: 180.0
           minimum: -180.0
           title: Gamma
-          default: 0.0
-      additionalProperties: false
-      type: object
+          type: number
       title: EulerAnglesDeg
-      description: 'Sensor orientation, Eq. (4): R = Rx(alpha) Ry(beta) Rz(gamma), degrees.'
-    ExposureRequest:
-      properties:
-        tasks:
-          items:
-            $ref: '#/components/schemas/Task'
-          type: array
-          maxItems: 50
-          minItems: 1
-          title: Tasks
-      additionalProperties: false
       type: object
-      required:
-      - tasks
-      title: ExposureRequest
-      description: A working day of hand-arm vibration exposure.
     ExposureResult:
       properties:
         standard:
@@ -1676,45 +1782,6 @@ components:
       - request
       - provenance
       title: SimulationResult
-    Spectrum:
-      properties:
-        frequencies_hz:
-          items:
-            type: number
-          type: array
-          maxItems: 200000
-          minItems: 1
-          title: Frequencies Hz
-        x_m_s2:
-          items:
-            type: number
-            minimum: 0.0
-          type: array
-          maxItems: 200000
-          title: X M S2
-        y_m_s2:
-          items:
-            type: number
-            minimum: 0.0
-          type: array
-          maxItems: 200000
-          title: Y M S2
-        z_m_s2:
-          items:
-            type: number
-            minimum: 0.0
-          type: array
-          maxItems: 200000
-          title: Z M S2
-      additionalProperties: false
-      type: object
-      required:
-      - frequencies_hz
-      - x_m_s2
-      - y_m_s2
-      - z_m_s2
-      title: Spectrum
-      description: 'Narrowband spectrum: r.m.s. acceleration per line and axis, m/s^2, in sensor axes.'
     StepLog:
       properties:
         load_factor:
@@ -1772,44 +1839,6 @@ components:
       - tolerance
       - fell_back_to_direct
       title: SweepAccuracy
-    Task:
-      properties:
-        name:
-          type: string
-          maxLength: 100
-          minLength: 1
-          title: Name
-        duration_h:
-          type: number
-          maximum: 24.0
-          exclusiveMinimum: 0.0
-          title: Duration H
-          description: Daily exposure time of the task
-        time_history:
-          anyOf:
-          - $ref: '#/components/schemas/TimeHistory'
-          - type: 'null'
-        spectrum:
-          anyOf:
-          - $ref: '#/components/schemas/Spectrum'
-          - type: 'null'
-        third_octave:
-          anyOf:
-          - $ref: '#/components/schemas/ThirdOctave'
-          - type: 'null'
-        sensor_euler_deg:
-          anyOf:
-          - $ref: '#/components/schemas/EulerAnglesDeg'
-          - type: 'null'
-          description: 'Sensor orientation, Eq. (4); omitted: sensor axes are the handle''s basicentric
-            axes'
-      additionalProperties: false
-      type: object
-      required:
-      - name
-      - duration_h
-      title: Task
-      description: 'One task of the working day: its daily exposure time and the handle''s vibration.'
     TaskResult:
       properties:
         name:
@@ -1896,94 +1925,193 @@ components:
       - sensor_rotated
       - bands
       title: TaskResult
+    Spectrum:
+      additionalProperties: false
+      description: 'Narrowband spectrum: r.m.s. acceleration per line and axis, m/s^2, in sensor axes.'
+      properties:
+        frequencies_hz:
+          items:
+            type: number
+          maxItems: 200000
+          minItems: 1
+          title: Frequencies Hz
+          type: array
+        x_m_s2:
+          items:
+            minimum: 0.0
+            type: number
+          maxItems: 200000
+          title: X M S2
+          type: array
+        y_m_s2:
+          items:
+            minimum: 0.0
+            type: number
+          maxItems: 200000
+          title: Y M S2
+          type: array
+        z_m_s2:
+          items:
+            minimum: 0.0
+            type: number
+          maxItems: 200000
+          title: Z M S2
+          type: array
+      required:
+      - frequencies_hz
+      - x_m_s2
+      - y_m_s2
+      - z_m_s2
+      title: Spectrum
+      type: object
+    Task:
+      additionalProperties: false
+      description: 'One task of the working day: its daily exposure time and the handle''s vibration.'
+      properties:
+        name:
+          maxLength: 100
+          minLength: 1
+          title: Name
+          type: string
+        duration_h:
+          description: Daily exposure time of the task
+          exclusiveMinimum: 0.0
+          maximum: 24.0
+          title: Duration H
+          type: number
+        time_history:
+          anyOf:
+          - $ref: '#/components/schemas/TimeHistory'
+          - type: 'null'
+          default: null
+        spectrum:
+          anyOf:
+          - $ref: '#/components/schemas/Spectrum'
+          - type: 'null'
+          default: null
+        third_octave:
+          anyOf:
+          - $ref: '#/components/schemas/ThirdOctave'
+          - type: 'null'
+          default: null
+        sensor_euler_deg:
+          anyOf:
+          - $ref: '#/components/schemas/EulerAnglesDeg'
+          - type: 'null'
+          default: null
+          description: 'Sensor orientation, Eq. (4); omitted: sensor axes are the handle''s basicentric
+            axes'
+      required:
+      - name
+      - duration_h
+      title: Task
+      type: object
     ThirdOctave:
+      additionalProperties: false
+      description: One-third-octave band r.m.s. acceleration per axis, m/s^2, in sensor axes.
       properties:
         band_centres_hz:
           items:
             type: number
-          type: array
           maxItems: 54
           minItems: 1
           title: Band Centres Hz
+          type: array
         x_m_s2:
           items:
-            type: number
             minimum: 0.0
-          type: array
+            type: number
           title: X M S2
+          type: array
         y_m_s2:
           items:
-            type: number
             minimum: 0.0
-          type: array
+            type: number
           title: Y M S2
+          type: array
         z_m_s2:
           items:
-            type: number
             minimum: 0.0
-          type: array
+            type: number
           title: Z M S2
-      additionalProperties: false
-      type: object
+          type: array
       required:
       - band_centres_hz
       - x_m_s2
       - y_m_s2
       - z_m_s2
       title: ThirdOctave
-      description: One-third-octave band r.m.s. acceleration per axis, m/s^2, in sensor axes.
+      type: object
     TimeHistory:
+      additionalProperties: false
+      description: 'Acceleration samples per axis, m/s^2, uniformly sampled, in sensor axes; each axis
+        is
+
+        held as a float64 array (n,) (:data:`Samples`), given as a JSON list or an array.
+
+
+        Fields are declared in the order their cross-checks need: each validator sees the fields
+
+        before it, so every error is reported at the field it concerns.'
       properties:
         lowest_band_hz:
-          type: number
-          title: Lowest Band Hz
-          description: Centre of the lowest band of the band table; at most 6.3 Hz (the ISO 5349-1 range)
           default: 6.3
+          description: Centre of the lowest band of the band table; at most 6.3 Hz (the ISO 5349-1 range)
+          title: Lowest Band Hz
+          type: number
         highest_band_hz:
-          type: number
-          title: Highest Band Hz
-          description: Centre of the highest band of the band table; at least 1250 Hz
           default: 1250.0
-        sampling_rate_hz:
+          description: Centre of the highest band of the band table; at least 1250 Hz
+          title: Highest Band Hz
           type: number
-          maximum: 200000.0
+        sampling_rate_hz:
           exclusiveMinimum: 0.0
+          maximum: 200000.0
           title: Sampling Rate Hz
+          type: number
         x_m_s2:
           items:
             type: number
-          type: array
           maxItems: 1200000
           minItems: 2
           title: X M S2
+          type: array
         y_m_s2:
           items:
             type: number
-          type: array
           maxItems: 1200000
           minItems: 2
           title: Y M S2
+          type: array
         z_m_s2:
           items:
             type: number
-          type: array
           maxItems: 1200000
           minItems: 2
           title: Z M S2
-      additionalProperties: false
-      type: object
+          type: array
       required:
       - sampling_rate_hz
       - x_m_s2
       - y_m_s2
       - z_m_s2
       title: TimeHistory
-      description: 'Acceleration samples per axis, m/s^2, uniformly sampled, in sensor axes.
-
-
-        Fields are declared in the order their cross-checks need: each validator sees the fields
-
-        before it, so every error is reported at the field it concerns.'
+      type: object
+    ExposureRequest:
+      additionalProperties: false
+      description: A working day of hand-arm vibration exposure.
+      properties:
+        tasks:
+          items:
+            $ref: '#/components/schemas/Task'
+          maxItems: 50
+          minItems: 1
+          title: Tasks
+          type: array
+      required:
+      - tasks
+      title: ExposureRequest
+      type: object
   securitySchemes:
     HTTPBearer:
       type: http

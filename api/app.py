@@ -15,11 +15,14 @@ import io
 import json
 import time
 from contextlib import asynccontextmanager
-from typing import Annotated, Any, AsyncIterator, Literal, get_args
+from typing import Annotated, Any, AsyncIterator, Callable, Literal, get_args
 
 from fastapi import APIRouter, Depends, FastAPI, Header, Query, Request, Response
+from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
+from pydantic import ValidationError
+from starlette.concurrency import run_in_threadpool
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from api import problems
@@ -29,6 +32,8 @@ from solver import MODEL_VERSION, parameters
 from solver.errors import SolverError
 from solver.exposure.assessment import assess
 from solver.exposure.cli import band_table_csv
+from solver.exposure.csv_input import CsvInputError, csv_request
+from solver.exposure.json_input import request_from_json
 from solver.exposure.models import ExposureRequest, ExposureResult
 from solver.request import MAX_FREQUENCIES, OUTPUT_POINTS, MeshSpec, Posture, SimulationRequest
 from solver.result import SimulationResult
@@ -128,6 +133,61 @@ def _transmissibility_json(harmonic: dict[str, Any]) -> dict[str, Any]:
     return {"frequencies_hz": harmonic["frequencies_hz"], "acceleration_m_s2": harmonic["acceleration_m_s2"],
             "points": {p: v["transmissibility"] for p, v in harmonic["points"].items()},
             "phase_deg": {p: v["phase_deg"] for p, v in harmonic["points"].items()}}
+
+
+CSV_MEDIA_TYPES = ("text/csv", "application/csv", "text/tab-separated-values", "text/plain")
+"""Bodies of these types are one task's time history (``solver.exposure.csv_input``)."""
+_EXPOSURE_BODY = {"required": True, "content": {
+    "application/json": {"schema": {"$ref": "#/components/schemas/ExposureRequest"}},
+    "text/csv": {"schema": {"type": "string"}, "example": "time [s],x [m/s^2],y [m/s^2],z [m/s^2]\n"
+                 "0.00000,0.12,-0.40,9.87\n0.00025,0.98,-1.02,10.31\n"}}}
+
+
+def _csv_only(description: str) -> Any:
+    """A query parameter of a text/csv upload (the task's parameters; none with JSON)."""
+    return Query(description=f"text/csv only: {description}")
+
+
+def _exposure_schemas() -> dict[str, Any]:
+    """Component schemas of ExposureRequest and the models it uses (the route reads the raw
+    body, so FastAPI does not collect them itself)."""
+    schema = ExposureRequest.model_json_schema(ref_template="#/components/schemas/{model}")
+    return {**schema.pop("$defs"), "ExposureRequest": schema}
+
+
+def _euler(text: str | None) -> dict[str, float] | None:
+    """``sensor_euler_deg=ALPHA,BETA,GAMMA`` as the model's mapping."""
+    if text is None:
+        return None
+    try:
+        angles = [float(v) for v in text.split(",")]
+    except ValueError:
+        angles = []
+    if len(angles) != 3:
+        raise RequestValidationError([{"loc": ("query", "sensor_euler_deg"), "type": "euler_angles",
+                                       "msg": "give three angles ALPHA,BETA,GAMMA in degrees, e.g. 0,0,90"}])
+    return dict(zip(("alpha", "beta", "gamma"), angles))
+
+
+def _csv_locations(error: CsvInputError) -> RequestValidationError:
+    """CSV errors located in the body (``csv`` line and column) or in the query parameters."""
+    return RequestValidationError([{**e, "loc": ("body", *e["loc"]) if e["loc"][:1] == ("csv",)
+                                    else ("query", *e["loc"])} for e in error.errors()])
+
+
+def _assess_exposure(read: Callable[[], ExposureRequest]) -> ExposureResult:
+    """Read (and validate) the request, then assess it; errors as 422 problems."""
+    try:
+        body = read()
+    except CsvInputError as exc:
+        raise _csv_locations(exc) from None
+    except ValidationError as exc:
+        raise RequestValidationError([{**e, "loc": ("body", *e["loc"])}
+                                      for e in exc.errors(include_url=False, include_input=False)]) from None
+    try:
+        return assess(body)
+    except SolverError as exc:
+        raise ProblemError(422, exc.problem_type, exc.message, stage=exc.stage) from None
 
 
 def broker_ping(app_celery: Any) -> None:
@@ -298,20 +358,63 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                        max_batch_size=MAX_BATCH_SIZE)
 
     @v1.post("/exposure", response_model=ExposureResult, summary="Daily exposure A(8) per ISO 5349-1 (synchronous)",
+             description="Body: an ExposureRequest as JSON, or one task's measured time history as CSV "
+                         "(Content-Type: text/csv) with the task's parameters as query parameters: duration_h "
+                         "(required), name, sampling_rate_hz (unless the file has a time column), "
+                         "sensor_euler_deg=ALPHA,BETA,GAMMA, lowest_band_hz, highest_band_hz, and x_column, "
+                         "y_column, z_column, time_column for header names that are not recognised "
+                         "(docs/exposure.md).",
+             openapi_extra={"requestBody": _EXPOSURE_BODY},
              responses={200: {"content": {"application/json": {}, "text/csv": {}},
                               "description": "The assessment; with Accept: text/csv the band tables"},
-                        413: {"model": Problem}})
-    def exposure(body: ExposureRequest, request: Request, tenant_id: Tenant) -> Response:
-        try:
-            result = assess(body)
-        except SolverError as exc:
-            raise ProblemError(422, exc.problem_type, exc.message, stage=exc.stage) from None
+                        413: {"model": Problem}, 415: {"model": Problem}})
+    async def exposure(
+            request: Request, tenant_id: Tenant,
+            name: Annotated[str | None, _csv_only("task name (default 'task')")] = None,
+            duration_h: Annotated[float | None, _csv_only("the task's daily exposure time, h (required)")] = None,
+            sampling_rate_hz: Annotated[float | None, _csv_only("Hz; default: from the file's time column")] = None,
+            sensor_euler_deg: Annotated[str | None, _csv_only("sensor angles ALPHA,BETA,GAMMA, deg, Eq. (4)")] = None,
+            lowest_band_hz: Annotated[float | None, _csv_only("lowest band, <= 6.3 (default)")] = None,
+            highest_band_hz: Annotated[float | None, _csv_only("highest band, >= 1250 (default)")] = None,
+            x_column: Annotated[str | None, _csv_only("header of the x column, if unrecognised")] = None,
+            y_column: Annotated[str | None, _csv_only("header of the y column, if unrecognised")] = None,
+            z_column: Annotated[str | None, _csv_only("header of the z column, if unrecognised")] = None,
+            time_column: Annotated[str | None, _csv_only("header of the time column, if unrecognised")] = None,
+    ) -> Response:
+        body = await request.body()
+        media = request.headers.get("content-type", "application/json").split(";")[0].strip().lower()
+        given = dict(request.query_params)
+        if media in CSV_MEDIA_TYPES:
+            columns = {r: c for r, c in (("x", x_column), ("y", y_column), ("z", z_column), ("time", time_column))
+                       if c is not None}
+            bands = {k: v for k, v in (("lowest_band_hz", lowest_band_hz), ("highest_band_hz", highest_band_hz))
+                     if v is not None}
+            task = {"name": name or "task", "duration_h": duration_h, "sampling_rate_hz": sampling_rate_hz,
+                    "sensor_euler_deg": _euler(sensor_euler_deg), "columns": columns, **bands}
+            result = await run_in_threadpool(_assess_exposure, lambda: csv_request(body, **task))
+        elif media == "application/json" or media.endswith("+json"):
+            if given:
+                raise RequestValidationError([{"loc": ("query", next(iter(given))), "type": "extra_forbidden",
+                                               "msg": "query parameters describe the task of a text/csv time "
+                                                      "history; a JSON request carries them in its tasks"}])
+            result = await run_in_threadpool(_assess_exposure, lambda: request_from_json(body))
+        else:
+            raise ProblemError(415, "unsupported-media-type", f"Content-Type {media!r}: send application/json "
+                                                              "(an ExposureRequest) or text/csv (a time history)")
         if "text/csv" in request.headers.get("accept", ""):
             return Response(band_table_csv(result), media_type="text/csv",
                             headers={"Content-Disposition": 'attachment; filename="exposure-bands.csv"'})
         return Response(result.model_dump_json(), media_type="application/json")
 
     app.include_router(v1)
+    generate_openapi = app.openapi
+
+    def openapi() -> dict[str, Any]:
+        if app.openapi_schema is None:
+            generate_openapi()["components"]["schemas"].update(_exposure_schemas())
+        return app.openapi_schema
+
+    app.openapi = openapi  # type: ignore[method-assign]
 
     @app.get("/healthz", response_model=Health, summary="The API process is up")
     def healthz() -> Health:

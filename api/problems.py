@@ -32,6 +32,7 @@ TITLES = {
     "not-found": "No such resource",
     "method-not-allowed": "Method not allowed",
     "not-acceptable": "Not acceptable",
+    "unsupported-media-type": "Unsupported Content-Type",
     "result-not-ready": "The job has no result (yet)",
     "not-computed": "The job's request did not ask for this analysis",
     "idempotency-key-reused": "Idempotency-Key reused with a different request",

@@ -56,7 +56,7 @@ class Settings:
     queued_resend_s: float = 1800.0
     heartbeat_ttl_s: float = 30.0
     retry_backoff_s: float = 5.0
-    max_body_bytes: int = 16 * 1024 * 1024
+    max_body_bytes: int = 64 * 1024 * 1024
     worker_concurrency: int = 1
 
     @property

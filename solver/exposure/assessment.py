@@ -61,12 +61,8 @@ def vwf_years(a8_m_s2: float) -> float | None:
 
 def _axes(model: TimeHistory | Spectrum | ThirdOctave) -> NDArray[np.float64]:
     """(3, n) array of the x, y, z values: axis-major, so FFTs and filters run on contiguous
-    rows. Filled row by row with np.fromiter, twice as fast as np.array on the nested lists."""
-    columns = (model.x_m_s2, model.y_m_s2, model.z_m_s2)
-    out = np.empty((3, len(columns[0])))
-    for row, values in zip(out, columns):
-        row[:] = np.fromiter(values, dtype=float, count=len(values))
-    return out
+    rows. Time-history samples are already float64 arrays (``models.Samples``): a copy."""
+    return np.stack([np.asarray(v, dtype=float) for v in (model.x_m_s2, model.y_m_s2, model.z_m_s2)])
 
 
 def _band_table(n: NDArray[np.int64], unweighted_power: NDArray[np.float64],

@@ -1,10 +1,13 @@
-"""``havsim exposure REQUEST.json [-o RESULT.json] [--csv BANDS.csv]``.
+"""``havsim exposure REQUEST.json|HISTORY.csv [task options] [-o RESULT.json] [--csv BANDS.csv]``.
 
-Reads an :class:`ExposureRequest` as JSON, runs :func:`assess`, writes the result JSON to
-``-o`` (or stdout) and, with ``--csv``, the band tables of all tasks as one CSV. Prints a short
-summary to stderr. Exit status: 0 done; 2 unreadable or invalid request (the message names
-the field and the bound) or an output that cannot be written; 1 the assessment could not be
-computed.
+Reads an :class:`ExposureRequest` as JSON, or one task's measured time history as CSV (a file
+ending in ``.csv`` or ``.tsv``, read by :mod:`solver.exposure.csv_input`) with the task's
+parameters as options (``--duration-h`` required; ``--name``, ``--sampling-rate-hz`` unless
+the file has a time column, ``--sensor-euler-deg ALPHA BETA GAMMA``, ``--column x=Ch1``).
+Runs :func:`assess`, writes the result JSON to ``-o`` (or stdout) and, with ``--csv``, the band
+tables of all tasks as one CSV. Prints a short summary to stderr. Exit status: 0 done; 2
+unreadable or invalid input (the message names the field, or the CSV line and column) or an
+output that cannot be written; 1 the assessment could not be computed.
 """
 
 from __future__ import annotations
@@ -19,7 +22,14 @@ from pydantic import ValidationError
 
 from solver.errors import SolverError
 from solver.exposure.assessment import assess
+from solver.exposure.csv_input import ROLES, CsvInputError, csv_request
+from solver.exposure.json_input import request_from_json
 from solver.exposure.models import ExposureRequest, ExposureResult
+
+CSV_SUFFIXES = (".csv", ".tsv")
+TASK_OPTIONS = ("duration_h", "name", "sampling_rate_hz", "sensor_euler_deg", "lowest_band_hz",
+                "highest_band_hz", "column")
+"""Options that describe the task of a CSV time history (not allowed with a JSON request)."""
 
 CSV_COLUMNS = ("task", "nominal_hz", "exact_centre_hz", "wh_factor",
                "unweighted_x_m_s2", "unweighted_y_m_s2", "unweighted_z_m_s2",
@@ -45,26 +55,74 @@ def _summary(result: ExposureResult) -> str:
     return "\n".join(lines)
 
 
-def _validation_message(error: ValidationError) -> str:
+def _validation_message(error: ValidationError | CsvInputError) -> str:
     return "\n".join(f"  {'.'.join(str(p) for p in e['loc']) or 'request'}: {e['msg']}"
-                     for e in error.errors(include_url=False))
+                     for e in error.errors())
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="havsim exposure",
+                                     description="Daily hand-arm vibration exposure A(8), ISO 5349-1")
+    parser.add_argument("request", type=Path,
+                        help="ExposureRequest as JSON, or one task's time history as .csv/.tsv")
+    parser.add_argument("-o", "--output", type=Path, help="write the result JSON here (default stdout)")
+    parser.add_argument("--csv", type=Path, help="write the band tables as CSV here")
+    task = parser.add_argument_group("task of a CSV time history")
+    task.add_argument("--duration-h", type=float, help="daily exposure time of the task (required)")
+    task.add_argument("--name", help="task name (default: the file name without suffix)")
+    task.add_argument("--sampling-rate-hz", type=float,
+                      help="sampling rate (default: from the file's time column)")
+    task.add_argument("--sensor-euler-deg", type=float, nargs=3, metavar=("ALPHA", "BETA", "GAMMA"),
+                      help="sensor orientation, Eq. (4), degrees")
+    task.add_argument("--lowest-band-hz", type=float, help="lowest band of the table (<= 6.3)")
+    task.add_argument("--highest-band-hz", type=float, help="highest band of the table (>= 1250)")
+    task.add_argument("--column", action="append", default=[], metavar="ROLE=NAME",
+                      help=f"header name of a column, ROLE one of {', '.join(ROLES)} (repeatable)")
+    return parser
+
+
+def _csv_task_arguments(args: argparse.Namespace) -> dict[str, object]:
+    """Keyword arguments of ``csv_request`` from the options; ValueError on a bad --column."""
+    columns = dict(c.split("=", 1) for c in args.column if "=" in c)
+    if len(columns) != len(args.column):
+        raise ValueError("--column takes ROLE=NAME, e.g. --column x=Ch1")
+    if args.duration_h is None:
+        raise ValueError("a CSV time history needs --duration-h (the task's daily exposure time)")
+    task: dict[str, object] = {"name": args.name or args.request.stem, "duration_h": args.duration_h,
+                               "sampling_rate_hz": args.sampling_rate_hz, "columns": columns}
+    if args.sensor_euler_deg is not None:
+        task["sensor_euler_deg"] = dict(zip(("alpha", "beta", "gamma"), args.sensor_euler_deg))
+    task.update({k: getattr(args, k) for k in ("lowest_band_hz", "highest_band_hz")
+                 if getattr(args, k) is not None})
+    return task
+
+
+def _read_request(args: argparse.Namespace) -> ExposureRequest:
+    """The request from a JSON or CSV file; raises OSError, ValueError (bad options),
+    ValidationError or CsvInputError."""
+    data = args.request.read_bytes()
+    if args.request.suffix.lower() in CSV_SUFFIXES:
+        return csv_request(data, **_csv_task_arguments(args))
+    given = [o for o in TASK_OPTIONS if getattr(args, o) not in (None, [])]
+    if given:
+        raise ValueError(f"--{given[0].replace('_', '-')} describes the task of a CSV time history; "
+                         "a JSON request carries its tasks' parameters itself")
+    return request_from_json(data)
 
 
 def main(argv: list[str]) -> int:
-    parser = argparse.ArgumentParser(prog="havsim exposure",
-                                     description="Daily hand-arm vibration exposure A(8), ISO 5349-1")
-    parser.add_argument("request", type=Path, help="ExposureRequest as JSON")
-    parser.add_argument("-o", "--output", type=Path, help="write the result JSON here (default stdout)")
-    parser.add_argument("--csv", type=Path, help="write the band tables as CSV here")
-    args = parser.parse_args(argv)
+    args = _parser().parse_args(argv)
     try:
-        request = ExposureRequest.model_validate_json(args.request.read_bytes())
+        request = _read_request(args)
     except OSError as exc:
         print(f"havsim exposure: cannot read {args.request}: {exc.strerror}", file=sys.stderr)
         return 2
-    except ValidationError as exc:
+    except (ValidationError, CsvInputError) as exc:
         print(f"havsim exposure: invalid request {args.request}:\n{_validation_message(exc)}",
               file=sys.stderr)
+        return 2
+    except ValueError as exc:
+        print(f"havsim exposure: {exc}", file=sys.stderr)
         return 2
     try:
         result = assess(request)

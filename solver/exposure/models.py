@@ -21,9 +21,12 @@ Bounds and the rules behind them (each violation is a validation error naming th
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
+import numpy as np
+from numpy.typing import NDArray
+from pydantic import (BaseModel, ConfigDict, Field, PlainSerializer, ValidationInfo,
+                      ValidatorFunctionWrapHandler, WrapValidator, field_validator, model_validator)
 
 from solver.exposure import bands
 from solver.request import EulerAnglesDeg
@@ -48,11 +51,32 @@ LIMIT_VALUE_M_S2 = 5.0
 """Daily exposure limit value A(8), hand-arm, Directive 2002/44/EC Art. 3(1)(a)."""
 
 
+def _as_samples(value: Any, handler: ValidatorFunctionWrapHandler) -> NDArray[np.float64]:
+    """Samples of one axis as a float64 array (n,).
+
+    A 1-D float64 array (from the CSV reader or the fast JSON reader) that is finite and of
+    allowed length is taken as it is: no Python float per sample. Anything else, and an array
+    that fails those checks, goes through the ``list[FiniteFloat]`` validator, so every error
+    is reported as before, at the offending index (``x_m_s2.17``) or bound.
+    """
+    if (isinstance(value, np.ndarray) and value.ndim == 1 and value.dtype == np.float64
+            and 2 <= value.size <= MAX_SAMPLES and bool(np.isfinite(value).all())):
+        return value
+    listed = value.tolist() if isinstance(value, np.ndarray) else value
+    return np.array(handler(listed), dtype=float)
+
+
+Samples = Annotated[list[FiniteFloat], Field(min_length=2, max_length=MAX_SAMPLES),
+                    WrapValidator(_as_samples),
+                    PlainSerializer(lambda a: a.tolist(), return_type=list[float])]
+"""Acceleration samples of one axis, m/s^2: a JSON list of numbers, held as a float64 array."""
+
+
 class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
 
-def _same_length(values: list[float], info: ValidationInfo, reference: str) -> list[float]:
+def _same_length(values: Any, info: ValidationInfo, reference: str) -> Any:
     """Axis ``info.field_name`` must have as many values as ``reference`` (if that is valid)."""
     if reference in info.data and len(values) != len(info.data[reference]):
         raise ValueError(f"{info.field_name} has {len(values)} values, {reference} has "
@@ -71,7 +95,8 @@ def _nominal_band(value: float, field: str) -> int:
 
 
 class TimeHistory(_Strict):
-    """Acceleration samples per axis, m/s^2, uniformly sampled, in sensor axes.
+    """Acceleration samples per axis, m/s^2, uniformly sampled, in sensor axes; each axis is
+    held as a float64 array (n,) (:data:`Samples`), given as a JSON list or an array.
 
     Fields are declared in the order their cross-checks need: each validator sees the fields
     before it, so every error is reported at the field it concerns.
@@ -82,9 +107,9 @@ class TimeHistory(_Strict):
     highest_band_hz: float = Field(1250.0, description="Centre of the highest band of the band "
                                    "table; at least 1250 Hz")
     sampling_rate_hz: float = Field(gt=0.0, le=MAX_SAMPLING_RATE_HZ)
-    x_m_s2: list[FiniteFloat] = Field(min_length=2, max_length=MAX_SAMPLES)
-    y_m_s2: list[FiniteFloat] = Field(min_length=2, max_length=MAX_SAMPLES)
-    z_m_s2: list[FiniteFloat] = Field(min_length=2, max_length=MAX_SAMPLES)
+    x_m_s2: Samples
+    y_m_s2: Samples
+    z_m_s2: Samples
 
     @field_validator("lowest_band_hz")
     @classmethod
@@ -116,7 +141,7 @@ class TimeHistory(_Strict):
 
     @field_validator("x_m_s2")
     @classmethod
-    def _long_enough(cls, values: list[float], info: ValidationInfo) -> list[float]:
+    def _long_enough(cls, values: NDArray[np.float64], info: ValidationInfo) -> NDArray[np.float64]:
         if "sampling_rate_hz" in info.data and "lowest_band_hz" in info.data:
             duration_s = len(values) / info.data["sampling_rate_hz"]
             needed_s = (bands.MIN_LINES_PER_BAND
@@ -130,7 +155,7 @@ class TimeHistory(_Strict):
 
     @field_validator("y_m_s2", "z_m_s2")
     @classmethod
-    def _lengths(cls, values: list[float], info: ValidationInfo) -> list[float]:
+    def _lengths(cls, values: NDArray[np.float64], info: ValidationInfo) -> NDArray[np.float64]:
         return _same_length(values, info, "x_m_s2")
 
     def band_range(self) -> tuple[int, int]:
