@@ -1372,7 +1372,7 @@ components:
           type: string
           title: Parameter Set
           description: Name of a shipped parameter set
-          default: wang2022
+          default: havsim2026
         overrides:
           additionalProperties:
             type: number

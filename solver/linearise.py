@@ -31,6 +31,7 @@ from solver.errors import InvalidModelError
 from solver.grip import GripState
 from solver.handarm import TISSUE_REGIONS
 from solver.harmonic import frequency_response
+from solver.linalg import factorize
 from solver.request import Harmonic
 from solver.result import (HarmonicPoint, HarmonicResult, MeasuredResponse, PointTransmissibility,
                            SweepAccuracy)
@@ -90,6 +91,50 @@ def rigid_translation(bodies) -> NDArray[np.float64]:
         L[e:3 * bodies.n_free:3, e] = 1.0
         L[3 * bodies.n_free + e::6, e] = 1.0
     return L
+
+
+@dataclass
+class ArmEstimate:
+    """The arm as one mass on the stiffness that holds its bones (the issue 3 hand estimate)."""
+
+    mass_kg: float                           # arm part: arm tissue and skin, shoulder/upper arm/forearm bones
+    stiffness_n_per_m: NDArray[np.float64]   # (3,) x, y, z
+    frequency_hz: NDArray[np.float64]        # (3,) sqrt(k / m) / 2 pi
+
+
+ARM_BONES = ("shoulder", "upper_arm", "forearm")
+
+
+def arm_on_supports(system: HandArmSystem, lin: LinearSystem) -> ArmEstimate:
+    """Natural frequency of the arm's mass on the stiffness between its bones and what holds
+    them: through the arm tissue to the shoulder's ground springs, and through the hand to
+    the handle.
+
+    The shoulder, upper-arm and forearm bones are given a unit translation together along each
+    axis (no rotation) with handle and ground held; every tissue node and the hand's bones
+    take their static shape, so the stiffness is the Schur complement
+    ``k = L^T (K_bb - K_bt K_tt^-1 K_tb) L`` of the linearised K on those bones. The mass is the
+    arm part's ``L^T M L`` (its bones and every node of an arm-tissue element). ``f = sqrt(k/m)
+    / 2 pi`` is a one-degree-of-freedom estimate of the principal arm resonance along that axis.
+    """
+    mesh, bodies = system.mesh, system.bodies
+    nf = bodies.n_free
+    bones = np.zeros(bodies.n_dof, dtype=bool)
+    for j, bone in enumerate(mesh.bones):
+        if bone.name in ARM_BONES:
+            bones[3 * nf + 6 * j: 3 * nf + 6 * j + 6] = True
+    in_arm = np.zeros(len(mesh.nodes), dtype=bool)
+    in_arm[mesh.tets[mesh.tet_region == TISSUE_REGIONS.index("arm_tissue")].ravel()] = True
+    arm_part = bones.copy()
+    arm_part[:3 * nf] = np.repeat(in_arm[bodies.free_nodes], 3)
+    b, t = np.flatnonzero(bones), np.flatnonzero(~bones)
+    K, M = lin.K.tocsr(), lin.M.tocsr()
+    L = rigid_translation(bodies)
+    k_tb = K[t][:, b] @ L[b]
+    k = np.diag(L[b].T @ (K[b][:, b] @ L[b]) - k_tb.T @ factorize(K[t][:, t].tocsc()).solve(k_tb))
+    a = np.flatnonzero(arm_part)
+    m = float(L[a, 0] @ (M[a][:, a] @ L[a, 0]))
+    return ArmEstimate(m, k, np.sqrt(k / m) / (2 * np.pi))
 
 
 def output_selector(system: HandArmSystem, names: list[str]) -> tuple[sp.csr_matrix, NDArray[np.int64]]:

@@ -15,6 +15,8 @@ from pathlib import Path
 from pydantic import BaseModel, ConfigDict, Field
 
 PARAMETER_SET_DIR = Path(__file__).with_name("parameter_sets")
+DEFAULT_SET = "havsim2026"
+"""The set a request uses unless it names another (docs/calibration.md says why this one)."""
 
 
 class Parameters(BaseModel):

@@ -56,7 +56,7 @@ class Posture(_Strict):
 class Materials(_Strict):
     """A named parameter set (Table 2) with per-parameter overrides in the set's own units."""
 
-    parameter_set: str = Field("wang2022", description="Name of a shipped parameter set")
+    parameter_set: str = Field(parameters.DEFAULT_SET, description="Name of a shipped parameter set")
     overrides: dict[str, FiniteFloat] = Field(default_factory=dict)
 
     @field_validator("parameter_set")
