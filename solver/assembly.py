@@ -30,7 +30,7 @@ from numpy.typing import NDArray
 from solver.elements import (solid_jacobians, surface_frames, tet10_shape, tet10_shape_gradients,
                              tet_quadrature, tri6_shape, tri6_shape_gradients, tri_quadrature)
 from solver.errors import ConvergenceError, InvalidModelError
-from solver.materials import LinearElasticMembrane, MooneyRivlin
+from solver.materials import InvariantTangent, LinearElasticMembrane, MooneyRivlin, det3
 
 STIFFNESS_DEGREE_TET = 2
 """4-point rule (C3D10): exact for the linear stiffness of a straight-sided tetra10."""
@@ -93,9 +93,13 @@ class _SparsePattern:
         return np.bincount(self.entry_maps[part].ravel(), weights=ke.ravel(),
                            minlength=self.nnz)
 
+    def symmetric(self, data: NDArray[np.float64]) -> NDArray[np.float64]:
+        """CSR data (nnz,) of A + A^T from the CSR data of A."""
+        return data + data[self.transpose]
+
     def matrix(self, data: NDArray[np.float64]) -> sp.csr_matrix:
         """The symmetric (3n, 3n) CSR matrix A + A^T from the CSR data of A."""
-        return sp.csr_matrix((data + data[self.transpose], self.indices.copy(),
+        return sp.csr_matrix((self.symmetric(data), self.indices.copy(),
                               self.indptr.copy()), shape=(self.n_dofs, self.n_dofs))
 
     def vector(self, fe: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -160,12 +164,51 @@ class _Kernel:
         h = np.einsum("qmxl,qmilkn,qmyn->qxymik", jinv, d4, jinv, optimize=True)
         return (self.phi @ h.reshape(q * d * d, -1)).reshape(len(self.phi), -1, 3, 3)
 
+    def invariant_tangents(self, f: NDArray[np.float64], s: NDArray[np.float64], t: InvariantTangent,
+                           elements: slice = slice(None)) -> NDArray[np.float64]:
+        """Element tangent pair blocks (P, m', 3, 3) of a solid law given by its invariant terms
+        (``solver.materials.InvariantTangent``), without forming the 81 components of CC.
+
+        Each term of CC pulls back to the reference cell in closed form. With A_p = F V_p J^-T
+        (i, alpha), B = A_1 = F J^-T, E = A_3 = F C^-1 J^-T, b = F F^T, G = J^-1 J^-T and
+        G_i = J^-1 (S - 2 w3_i3 C^-1) J^-T, using F C^-1 F^T = 1:
+        H_(alpha i)(beta k) = w [4 sum_pq M_pq A_p,i alpha A_q,k beta - 2 w2 b_ik G_alpha beta
+                                 - 2 w2 B_i beta B_k alpha - 2 w3_i3 E_i beta E_k alpha
+                                 + delta_ik G_i,alpha beta],
+        the H of ``tangents`` (material plus geometric part). The quadrature points are put on
+        the trailing axes (q, m') so every product runs over them in one contiguous loop.
+        """
+        q, _, d = self.shape
+        fs, js = _trailing(f), _trailing(self.jinv[:, elements])             # (3, 3, q, m)
+        m = fs.shape[-1]
+        basis = _trailing(t.basis)                                                  # (p, 3, 3, q, m)
+        a = np.einsum("pilqm,alqm->piaqm", np.einsum("ijqm,pjlqm->pilqm", fs, basis), js)
+        c = np.einsum("prqm,rkbqm->pkbqm", _trailing(t.coef), a)
+        h = 4.0 * np.einsum("piaqm,pkbqm->aibkqm", a, c)                     # (alpha, i, beta, k, q, m)
+        w2, w3_i3 = 2.0 * t.w2, 2.0 * t.w3_i3                                 # (q, m)
+        b_left = np.einsum("ijqm,kjqm->ikqm", fs, fs)
+        g = np.einsum("alqm,blqm->abqm", js, js)
+        g_i = np.einsum("alqm,lnqm,bnqm->abqm", js, _trailing(s) - w3_i3 * _trailing(t.c_inv), js)
+        h -= (w2 * g)[:, None, :, None] * b_left[None, :, None, :]
+        for coef, z in ((w2, a[0]), (w3_i3, a[2])):
+            h -= (coef * z)[None, :, :, None] * np.swapaxes(z, 0, 1)[:, None, None, :]
+        for i in range(3):
+            h[:, i, :, i] += g_i
+        h *= np.ascontiguousarray(self.wdet[:, elements])
+        h = np.ascontiguousarray(h.transpose(4, 0, 2, 5, 1, 3)).reshape(q * d * d, m * 9)
+        return (self.phi @ h).reshape(len(self.phi), m, 3, 3)
+
     def masses(self, shape: NDArray[np.float64], wdet_rho: NDArray[np.float64]
                ) -> NDArray[np.float64]:
         """Consistent element mass pair blocks (P, m, 3, 3) from N (q', k), rho w det J (q', m)."""
         a, b = self.pairs.T
         n_ab = self.pair_weight[:, None] * (shape[:, a] * shape[:, b]).T     # (P, q')
         return (n_ab @ wdet_rho)[:, :, None, None] * np.eye(3)
+
+
+def _trailing(x: NDArray[np.float64]) -> NDArray[np.float64]:
+    """A per-quadrature-point array (q, m, ...) as a contiguous (..., q, m) array."""
+    return np.ascontiguousarray(np.moveaxis(x, (0, 1), (-2, -1)))
 
 
 def _right_cauchy_green(f: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -208,7 +251,7 @@ class SolidAssembler:
                           ) -> NDArray[np.float64]:
         """F (q, m', 3, 3); raises ConvergenceError if some det F <= 0 (an inverted element)."""
         f = self.kernel.deformation_gradient(u, elements)
-        det = np.linalg.det(f)
+        det = det3(f)
         if det.size and det.min() <= 0.0:
             internal = np.arange(len(self.tets))[elements][np.unravel_index(np.argmin(det),
                                                                              det.shape)[1]]
@@ -222,14 +265,22 @@ class SolidAssembler:
                              ) -> tuple[NDArray[np.float64], sp.csr_matrix]:
         """Internal force f_int (3n,) = int B^T S dV and the consistent tangent (3n, 3n),
         material plus geometric, exactly symmetric. Raises ConvergenceError if det F <= 0."""
+        force, data = self.residual_and_tangent_data(u)
+        p = self.pattern
+        return force, sp.csr_matrix((data, p.indices.copy(), p.indptr.copy()), shape=(p.n_dofs, p.n_dofs))
+
+    def residual_and_tangent_data(self, u: NDArray[np.float64]
+                                  ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """``residual_and_tangent`` with the tangent as its CSR data (nnz,) on ``pattern``
+        (``pattern.indptr``, ``pattern.indices``: the same for every u)."""
         f = self._checked_gradient(u)
         c = _right_cauchy_green(f)
         s = np.empty_like(c)
         data = np.zeros(self.pattern.nnz)
         for r, (mat, sel) in enumerate(zip(self.materials, self.region_slices)):
-            s[:, sel], cc = mat.pk2_and_tangent(c[:, sel])
-            data += self.pattern.accumulate(self.kernel.tangents(f[:, sel], s[:, sel], cc, sel), r)
-        return self.pattern.vector(self.kernel.forces(f, s)), self.pattern.matrix(data)
+            s[:, sel], terms = mat.pk2_and_tangent_terms(c[:, sel])
+            data += self.pattern.accumulate(self.kernel.invariant_tangents(f[:, sel], s[:, sel], terms, sel), r)
+        return self.pattern.vector(self.kernel.forces(f, s)), self.pattern.symmetric(data)
 
     def internal_force(self, u: NDArray[np.float64]) -> NDArray[np.float64]:
         """Internal force f_int (3n,); raises ConvergenceError if some det F <= 0."""
@@ -255,9 +306,9 @@ class SolidAssembler:
         per tissue). Same sparsity pattern as the full tangent (explicit zeros elsewhere)."""
         sel = self.region_slices[region_index]
         f = self._checked_gradient(u, sel)
-        s, cc = self.materials[region_index].pk2_and_tangent(_right_cauchy_green(f))
+        s, terms = self.materials[region_index].pk2_and_tangent_terms(_right_cauchy_green(f))
         return self.pattern.matrix(
-            self.pattern.accumulate(self.kernel.tangents(f, s, cc, sel), region_index))
+            self.pattern.accumulate(self.kernel.invariant_tangents(f, s, terms, sel), region_index))
 
     def mass_matrix(self, density_kg_m3: Sequence[float]) -> sp.csr_matrix:
         """Consistent mass (3n, 3n), ``density_kg_m3[r]`` for region r (14-point rule)."""
@@ -284,7 +335,7 @@ class SolidAssembler:
 
     def min_jacobian(self, u: NDArray[np.float64]) -> float:
         """Smallest det F over all quadrature points (<= 0: an inverted element)."""
-        return float(np.linalg.det(self.kernel.deformation_gradient(u)).min())
+        return float(det3(self.kernel.deformation_gradient(u)).min())
 
 
 class MembraneAssembler:
@@ -316,9 +367,16 @@ class MembraneAssembler:
     def residual_and_tangent(self, u: NDArray[np.float64]
                              ) -> tuple[NDArray[np.float64], sp.csr_matrix]:
         """Internal force (3n,) and consistent tangent (3n, 3n) of the skin."""
+        force, data = self.residual_and_tangent_data(u)
+        p = self.pattern
+        return force, sp.csr_matrix((data, p.indices.copy(), p.indptr.copy()), shape=(p.n_dofs, p.n_dofs))
+
+    def residual_and_tangent_data(self, u: NDArray[np.float64]
+                                  ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """``residual_and_tangent`` with the tangent as its CSR data (nnz,) on ``pattern``."""
         f, s, cc = self._stress(u)
         return (self.pattern.vector(self.kernel.forces(f, s)),
-                self.pattern.matrix(self.pattern.accumulate(self.kernel.tangents(f, s, cc), 0)))
+                self.pattern.symmetric(self.pattern.accumulate(self.kernel.tangents(f, s, cc), 0)))
 
     def internal_force(self, u: NDArray[np.float64]) -> NDArray[np.float64]:
         """Internal force (3n,) of the skin."""

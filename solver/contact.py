@@ -33,6 +33,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import scipy.sparse as sp
@@ -123,7 +124,10 @@ class ContactResult:
     """Skin-handle contact at one displacement state. Shapes: s faces, q = 6 points per face.
 
     ``force`` (3n,) is the force ON the skin nodes (external-force sign); ``tangent`` (3n, 3n) is
-    ``d force / d u`` (consistent; non-symmetric in slip and through the current-area term).
+    ``d force / d u`` (consistent; non-symmetric in slip and through the current-area term),
+    assembled on first use from ``tangent_blocks`` (f, 18, 18), the blocks of the faces
+    ``tangent_faces`` (f,) with a point in contact, on the face dofs ``3 node + comp`` in node order
+    (a caller with its own sparsity pattern scatters the blocks itself).
     ``group_normal_force_n`` = sum of ``p dA`` per skin group (N), ``group_normal_force_gradient``
     (n_groups, 3n) its derivative w.r.t. ``u``. ``stick`` is True at active points in stick.
     ``normal`` (s, q, 3) radial unit vectors, ``tangential_traction_pa`` (s, q, 3) the friction
@@ -131,7 +135,10 @@ class ContactResult:
     """
 
     force: NDArray[np.float64]
-    tangent: sp.csr_matrix
+    tangent_blocks: NDArray[np.float64]
+    tangent_faces: NDArray[np.int64]
+    tangent_dofs: NDArray[np.int64]
+    n_dof: int
     pressure_pa: NDArray[np.float64]
     gap_m: NDArray[np.float64]
     qp_points_m: NDArray[np.float64]
@@ -144,6 +151,11 @@ class ContactResult:
     active: NDArray[np.bool_]
     normal: NDArray[np.float64]
     tangential_traction_pa: NDArray[np.float64]
+
+    @cached_property
+    def tangent(self) -> sp.csr_matrix:
+        """``d force / d u`` (3n, 3n) from ``tangent_blocks`` on ``tangent_dofs`` (f, 18)."""
+        return _assemble_blocks(self.tangent_dofs, self.tangent_blocks, self.n_dof)
 
 
 class CylinderContact:
@@ -245,7 +257,7 @@ class CylinderContact:
                             weights=np.einsum("qa,sqi,sq->sai", _N, traction, dA).ravel(),
                             minlength=self.ndof)
         grad_a = self._area_gradient(sub)
-        tangent = self._tangent(f, dA, d_trac, traction, grad_a)
+        blocks = self._tangent_blocks(dA, d_trac, traction, grad_a)
         gnf = np.bincount(self.face_group, weights=(p * geo["dA"]).sum(1),
                           minlength=self.n_groups)
         gnf_grad = self._group_force_gradient(f, pf, dA, n, grad_a)
@@ -257,7 +269,8 @@ class CylinderContact:
         t_t[f] = t_f
         stick = np.zeros_like(active)
         stick[f] = stick_f
-        return ContactResult(force=force, tangent=tangent, pressure_pa=p, gap_m=gap,
+        return ContactResult(force=force, tangent_blocks=blocks, tangent_faces=f,
+                             tangent_dofs=self.dofs[f], n_dof=self.ndof, pressure_pa=p, gap_m=gap,
                              qp_points_m=geo["xq"], qp_area_m2=geo["dA"],
                              group_normal_force_n=gnf, group_normal_force_gradient=gnf_grad,
                              group_area_m2=area, group_max_pressure_pa=pmax, stick=stick,
@@ -295,13 +308,13 @@ class CylinderContact:
         d_t = np.where(stick[..., None, None], d_tr, np.where(slip[..., None, None], d_slip, 0.0))
         return t_t, d_t, stick
 
-    def _tangent(self, f: NDArray, dA: NDArray, d_trac: NDArray, traction: NDArray,
-                 grad_a: NDArray) -> sp.csr_matrix:
-        """``d force/du`` = sum_q N_a N_b dA (d t/dx) + N_a t (d dA/du_b) over faces ``f``."""
+    def _tangent_blocks(self, dA: NDArray, d_trac: NDArray, traction: NDArray,
+                        grad_a: NDArray) -> NDArray[np.float64]:
+        """Face blocks (f, 18, 18) of ``d force/du`` = sum_q N_a N_b dA (d t/dx) + N_a t (d dA/du_b)."""
         blocks = (np.einsum("qab,sqij->saibj", _NN, dA[..., None, None] * d_trac, optimize=True)
                   + np.einsum("sqai,sqbj->saibj", _N[None, :, :, None] * traction[:, :, None, :],
                               grad_a, optimize=True))
-        return _assemble_blocks(self.dofs[f], blocks.reshape(-1, 18, 18), self.ndof)
+        return blocks.reshape(-1, 18, 18)
 
     def _group_force_gradient(self, f: NDArray, p: NDArray, dA: NDArray, n: NDArray,
                               grad_a: NDArray) -> sp.csr_matrix:

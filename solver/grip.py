@@ -1,4 +1,4 @@
-"""Quasi-static grip step (MODEL.md 4.1): Newton with load stepping, line search, force control.
+"""Quasi-static grip step (MODEL.md 4.1): Newton with load stepping, a trust region, force control.
 
 The four finger moment scales ``s_i`` are unknowns beside the displacements, with one equation
 per finger: its total normal contact force on the handle equals ``alpha_i * lambda * f``
@@ -14,9 +14,18 @@ augmented-Lagrangian multipliers are updated (Uzawa) after the last step until t
 pressure settles.
 
 Convergence of a step: ||r||_inf <= ``force_tol`` (N, on every force dof; moments in N m on
-bone rotations), |g_i| <= ``grip_tol`` * alpha_i f, and ||dz||_inf <= ``disp_tol`` (m).
-A step that does not converge in ``max_iterations`` is cut back (halved); after
-``max_cutbacks`` a ``ConvergenceError`` names the step, iteration and residual.
+bone rotations), |g_i| <= ``grip_tol`` * alpha_i f, and ||dz||_inf <= ``disp_tol`` (m, rad)
+for the simplified Newton correction dz of the accepted state (computed with the last
+factorised matrix, ``GripSolver._converged``). A step that does not converge in
+``max_iterations`` is cut back (halved); after ``max_cutbacks`` a ``ConvergenceError`` names
+the step, iteration and residual.
+
+Each Newton correction is scaled into a trust region (``_trust_size``): no bone turns by more than
+``rho * max_rotation_step_rad`` and nothing moves by more than ``rho * max_displacement_step_m``.
+The radius factor ``rho`` starts at ``trust_initial_factor`` in every Newton solve and adapts to
+how well the linear model predicted the step (``_adapt_radius``), between 1 and
+``trust_max_factor``; there is no residual-decrease test. The tangent's symbolic factorisation is
+reused across all iterations (``solver.linalg.Refactorizer``).
 """
 
 from __future__ import annotations
@@ -28,7 +37,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from solver.errors import ConvergenceError
-from solver.linalg import factorize
+from solver.linalg import Factor, Refactorizer
 from solver.system import Evaluation, HandArmSystem
 
 ALPHA = np.array([1 / 3, 1 / 3, 2 / 9, 1 / 9])
@@ -37,6 +46,14 @@ ALPHA = np.array([1 / 3, 1 / 3, 2 / 9, 1 / 9])
 
 @dataclass(frozen=True)
 class GripSettings:
+    """Tolerances, load steps and the trust region of the grip Newton (docs/grip.md).
+
+    Trust region: base caps ``max_rotation_step_rad`` and ``max_displacement_step_m`` per
+    iteration, times a factor starting at ``trust_initial_factor``, multiplied or divided by
+    ``trust_growth`` after each step (``GripSolver._adapt_radius``), within [1, ``trust_max_factor``].
+    Measured on the coarse model, 30 N: start 1: 46 iterations, 4: 42, 8: 43, 16: 50.
+    """
+
     force_tol_n: float = 1e-4
     grip_tol: float = 1e-3
     disp_tol_m: float = 1e-8
@@ -48,6 +65,9 @@ class GripSettings:
     augment_tol_relative: float = 0.05
     max_rotation_step_rad: float = 0.02
     max_displacement_step_m: float = 5e-4
+    trust_initial_factor: float = 4.0
+    trust_growth: float = 2.0
+    trust_max_factor: float = 16.0
     line_search_trials: int = 5
 
 
@@ -74,14 +94,30 @@ class GripState:
         return self.evaluation.contact
 
 
-def _solve_bordered(tangent, moments: NDArray, g: NDArray, grad: NDArray,
-                    rhs: NDArray) -> tuple[NDArray, NDArray]:
-    """Solve the bordered Newton system by a Schur complement on the finger scales."""
-    sol = factorize(tangent).solve(np.column_stack([rhs, moments]))
-    a, b = sol[:, 0], sol[:, 1:]
-    schur = grad @ b
-    ds = np.linalg.solve(schur, -g - grad @ a)
-    return a + b @ ds, ds
+@dataclass
+class _BorderedFactor:
+    """The factorised bordered Newton matrix [[K, -M], [G, 0]] by a Schur complement on the
+    finger scales: the factor of K (n_dof, n_dof), K^-1 M (n_dof, 4), G (4, n_dof) and the Schur
+    complement G K^-1 M (4, 4)."""
+
+    factor: Factor
+    k_inv_m: NDArray[np.float64]
+    grad: NDArray[np.float64]
+    schur: NDArray[np.float64]
+
+    @classmethod
+    def of(cls, factorizer: Refactorizer, tangent, moments: NDArray, grad: NDArray) -> _BorderedFactor:
+        """One factorisation of the tangent (its symbolic analysis reused across iterations by
+        ``factorizer``) and four right-hand sides, the unit finger moments (n_dof, 4)."""
+        factor = factorizer.factorize(tangent)
+        k_inv_m = factor.solve(moments)
+        return cls(factor, k_inv_m, grad, grad @ k_inv_m)
+
+    def solve(self, rhs: NDArray, g: NDArray) -> tuple[NDArray, NDArray]:
+        """dz (n_dof,) and ds (4,) with K dz - M ds = rhs and G dz = -g."""
+        a = self.factor.solve(rhs)
+        ds = np.linalg.solve(self.schur, -g - self.grad @ a)
+        return a + self.k_inv_m @ ds, ds
 
 
 class GripSolver:
@@ -93,6 +129,7 @@ class GripSolver:
         self.f = grip_force_n
         self.settings = settings
         self.progress = progress or (lambda fraction: None)
+        self.factorizer = Refactorizer()
 
     def offset(self, lam: float) -> float:
         ramp = self.settings.interference_ramp_until
@@ -103,13 +140,26 @@ class GripSolver:
         g = ev.contact.group_normal_force_n[self.system.finger_groups] - ALPHA * lam * self.f
         return r, g
 
-    def _converged(self, r: NDArray, g: NDArray, dz: NDArray | None) -> bool:
+    def _balanced(self, r: NDArray, g: NDArray) -> bool:
+        """Force and grip criteria: ||r||_inf <= force_tol and every |g_i| <= grip_tol alpha_i f."""
         s = self.settings
-        return (np.abs(r).max() <= s.force_tol_n and np.all(np.abs(g) <= s.grip_tol * ALPHA * self.f)
-                and (dz is None or np.abs(dz).max() <= s.disp_tol_m))
+        return np.abs(r).max() <= s.force_tol_n and bool(np.all(np.abs(g) <= s.grip_tol * ALPHA * self.f))
+
+    def _converged(self, r: NDArray, g: NDArray, bordered: _BorderedFactor | None) -> bool:
+        """All three criteria at the current state; the correction criterion on the simplified
+        Newton correction ``-J_old^-1 (r, g)`` of the current state, J_old the last factorised
+        bordered matrix (Deuflhard 2004, ch. 2.1): how far this state is from the solution, at the
+        cost of one solve instead of a further factorisation. The first state of a Newton solve
+        (``bordered`` None) needs the force and grip criteria only."""
+        if not self._balanced(r, g):
+            return False
+        if bordered is None:
+            return True
+        dz, _ = bordered.solve(-r, g)
+        return np.abs(dz).max() <= self.settings.disp_tol_m
 
     def _newton(self, u: NDArray, scales: NDArray, lam: float) -> tuple[NDArray, NDArray, Evaluation, int]:
-        """Newton iterations at one load factor with a capped, backtracking line search.
+        """Newton iterations at one load factor, each step scaled into the trust region.
 
         Fingers settle on the handle by rolling and sliding a few degrees from the meshed
         posture until their three joint moments balance (MODEL.md 4.1), so early steps cross
@@ -120,34 +170,59 @@ class GripSolver:
         offset = self.offset(lam)
         ev = sys.evaluate(u, offset)
         r, g = self._residuals(ev, scales, lam)
-        dz = None
+        bordered = None
+        radius, taken = s.trust_initial_factor, None
         for it in range(1, s.max_iterations + 1):
-            if self._converged(r, g, dz):
+            if self._converged(r, g, bordered):
                 return u, scales, ev, it - 1
             grad = sys.finger_force_gradient(ev.contact).toarray()
-            dz, ds = _solve_bordered(sys.tangent(ev, scales), ev.moments, g, grad, -r)
-            u, scales, ev, r, g = self._line_search(u, scales, dz, ds, lam, offset)
-        if self._converged(r, g, None):
+            bordered = _BorderedFactor.of(self.factorizer, sys.tangent(ev, scales), ev.moments, grad)
+            dz, ds = bordered.solve(-r, g)
+            if taken is not None:
+                radius = self._adapt_radius(radius, *taken, self._trust_size(dz))
+            step = min(1.0, radius / max(self._trust_size(dz), 1e-300))
+            u, scales, ev, r, g, step = self._line_search(u, scales, dz, ds, lam, offset, step)
+            taken = (step, self._trust_size(dz))
+        if self._balanced(r, g):
             return u, scales, ev, s.max_iterations
         raise ConvergenceError(
             f"grip Newton did not converge at load factor {lam:.3f} after {s.max_iterations} iterations: "
             f"residual {np.abs(r).max():.3e} N, finger force error {np.abs(g).max():.3e} N",
             stage="grip", load_factor=lam, iterations=s.max_iterations, residual_n=float(np.abs(r).max()))
 
-    def _step_cap(self, dz: NDArray) -> float:
-        """Largest step fraction that keeps every bone rotation and nodal displacement increment
-        within the settings' caps (a trust region against overshooting a contact change)."""
+    def _trust_size(self, dz: NDArray) -> float:
+        """Size of a correction dz (n_dof,) in units of the base caps: the larger of its biggest
+        bone rotation over ``max_rotation_step_rad`` and its biggest nodal or bone displacement
+        over ``max_displacement_step_m`` (a step of size <= rho fits the trust region)."""
         nf = 3 * self.system.bodies.n_free
         bones = dz[nf:].reshape(-1, 6)
         biggest_rotation = np.abs(bones[:, 3:]).max(initial=0.0)
         biggest_motion = max(np.abs(dz[:nf]).max(initial=0.0), np.abs(bones[:, :3]).max(initial=0.0))
         s = self.settings
-        return min(1.0, s.max_rotation_step_rad / max(biggest_rotation, 1e-300),
-                   s.max_displacement_step_m / max(biggest_motion, 1e-300))
+        return max(biggest_rotation / s.max_rotation_step_rad, biggest_motion / s.max_displacement_step_m)
 
-    def _line_search(self, u, scales, dz, ds, lam, offset):
-        """Take the Newton step scaled down to the trust-region cap (``_step_cap``), halving it
-        only if it would invert an element.
+    def _adapt_radius(self, radius: float, step: float, size: float, next_size: float) -> float:
+        """New trust-region factor after a step of fraction ``step`` along a correction of size
+        ``size`` (``_trust_size``), given the size ``next_size`` of the next Newton correction.
+
+        The linear model predicts the next correction to be ``(1 - step) size``. If it shrank by
+        at least half the predicted amount (``next_size <= (1 - step/2) size``) the model held
+        and the radius grows by ``trust_growth`` (at most ``trust_max_factor``); if it grew
+        (``next_size > size``: a contact or stick/slip change the model did not see) the radius
+        shrinks by the same factor, never below 1 (the base caps); otherwise it stays. A test on
+        the Newton corrections, not on the residual norm, which rises for a few iterations while
+        the fingers roll onto the handle (see ``_line_search``).
+        """
+        s = self.settings
+        if next_size <= (1.0 - 0.5 * step) * size:
+            return min(radius * s.trust_growth, s.trust_max_factor)
+        if next_size > size:
+            return max(radius / s.trust_growth, 1.0)
+        return radius
+
+    def _line_search(self, u, scales, dz, ds, lam, offset, step):
+        """Take the fraction ``step`` of the Newton correction (the trust-region cap), halving it
+        only if it would invert an element; returns the new state and the fraction taken.
 
         No residual-decrease test: on the way to the gripped posture the residual norm rises for
         a few iterations while fingers roll onto the handle and contact points switch between
@@ -156,16 +231,19 @@ class GripSolver:
         """
         sys = self.system
         state = sys.bodies.state()
-        step = self._step_cap(dz)
         for _ in range(self.settings.line_search_trials):
             u_try = sys.bodies.expand(step * dz, u)
-            if sys.solid.min_jacobian(u_try) > 0.0:
+            try:
                 ev = sys.evaluate(u_try, offset)
-                s_try = scales + step * ds
-                r, g = self._residuals(ev, s_try, lam)
-                return u_try, s_try, ev, r, g
-            sys.bodies.restore(state)
-            step *= 0.5
+            except ConvergenceError as exc:
+                if exc.stage != "assembly":          # not an inverted tetrahedron
+                    raise
+                sys.bodies.restore(state)
+                step *= 0.5
+                continue
+            s_try = scales + step * ds
+            r, g = self._residuals(ev, s_try, lam)
+            return u_try, s_try, ev, r, g, step
         raise ConvergenceError(f"grip step inverts elements at every trial length at load factor {lam:.3f}",
                                stage="grip", load_factor=lam)
 

@@ -36,6 +36,21 @@ _SYM_IDENTITY = _sym_product(_I3, _I3)
 
 
 @dataclass(frozen=True)
+class InvariantTangent:
+    """Material tangent CC = 4 (sum_pq M_pq V_p x V_q - w2 II - w3_i3 C^-1 (.) C^-1) as its terms.
+
+    ``coef`` M (..., 3, 3) symmetric, ``basis`` V_p = (1, C, C^-1) stacked (..., 3, 3, 3),
+    ``w2`` and ``w3_i3`` (...), ``c_inv`` C^-1 (..., 3, 3) (``MooneyRivlin.pk2_and_tangent_terms``).
+    """
+
+    coef: NDArray[np.float64]
+    basis: NDArray[np.float64]
+    w2: NDArray[np.float64]
+    w3_i3: NDArray[np.float64]
+    c_inv: NDArray[np.float64]
+
+
+@dataclass(frozen=True)
 class MooneyRivlin:
     """Compressible Mooney-Rivlin solid in the Abaqus form of Eq. (1), SI units.
 
@@ -86,7 +101,7 @@ class MooneyRivlin:
     def pk2(self, c: NDArray[np.float64]) -> NDArray[np.float64]:
         """S = 2 (W_1 1 + W_2 (I1 1 - C) + W_3 I3 C^-1) (..., 3, 3) from C (..., 3, 3)."""
         i1, i2, i3 = _invariants(c)
-        return self._pk2(c, i1, i2, i3, _inv3(c))
+        return self._pk2(c, i1, i2, i3, inv3(c))
 
     def _pk2(self, c: NDArray[np.float64], i1: NDArray[np.float64], i2: NDArray[np.float64],
              i3: NDArray[np.float64], c_inv: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -103,6 +118,21 @@ class MooneyRivlin:
                         ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """S (..., 3, 3) and CC = dS/dE (..., 3, 3, 3, 3) from C (..., 3, 3); needs det C > 0.
 
+        CC is expanded from ``pk2_and_tangent_terms``:
+        CC = 4 (sum_pq M_pq V_p x V_q - W_2 II - W_3 I3 C^-1 (.) C^-1).
+        """
+        s, t = self.pk2_and_tangent_terms(c)
+        basis = t.basis.reshape(c.shape[:-2] + (3, 9))
+        rank_one = np.matmul(np.swapaxes(basis, -1, -2), np.matmul(t.coef, basis))
+        tangent = rank_one.reshape(c.shape + (3, 3)) - _as_fourth_order(t.w2) * _SYM_IDENTITY
+        tangent -= _as_fourth_order(t.w3_i3) * _sym_product(t.c_inv, t.c_inv)
+        tangent *= 4.0
+        return s, tangent
+
+    def pk2_and_tangent_terms(self, c: NDArray[np.float64]
+                              ) -> tuple[NDArray[np.float64], InvariantTangent]:
+        """S (..., 3, 3) and the terms of CC = dS/dE from C (..., 3, 3); needs det C > 0.
+
         W is written in the invariants (I1, I2, I3) of C with partials W_a, W_ab:
         W_1 = C10 I3^(-1/3), W_2 = C01 I3^(-2/3),
         W_3 = -C10 I1 I3^(-4/3)/3 - 2 C01 I2 I3^(-5/3)/3 + (J - 1)/(D1 J),
@@ -111,9 +141,10 @@ class MooneyRivlin:
         With dI1/dC = 1, dI2/dC = I1 1 - C, dI3/dC = I3 C^-1:
         S = 2 (W_1 dI1 + W_2 dI2 + W_3 dI3), and
         CC = 4 (sum_ab W_ab dIa x dIb + W_2 (1 x 1 - II) + W_3 I3 (C^-1 x C^-1 - C^-1 (.) C^-1)),
-        evaluated as 4 (sum_pq M_pq V_p x V_q - W_2 II - W_3 I3 C^-1 (.) C^-1) with V = (1, C,
+        written as 4 (sum_pq M_pq V_p x V_q - W_2 II - W_3 I3 C^-1 (.) C^-1) with V = (1, C,
         C^-1), M_11 = W_2, M_13 = I3 (W_13 + I1 W_23), M_23 = -I3 W_23,
-        M_33 = I3^2 W_33 + I3 W_3 (M symmetric, the others zero).
+        M_33 = I3^2 W_33 + I3 W_3 (M symmetric, the others zero). The assembly pulls these terms
+        back to the element without forming the 81 components of CC (``solver.assembly``).
         """
         i1, i2, i3 = _invariants(c)
         j = np.sqrt(i3)
@@ -124,20 +155,14 @@ class MooneyRivlin:
         w23 = -2.0 * c01 * i3 ** (-5.0 / 3.0) / 3.0
         w33 = (4.0 * c10 * i1 * i3 ** (-7.0 / 3.0) / 9.0
                + 10.0 * c01 * i2 * i3 ** (-8.0 / 3.0) / 9.0 + 0.5 / (d1 * j ** 3))
-        c_inv = _inv3(c)
-        # The rank-one terms are sum_pq M_pq V_p x V_q over V = (1, C, C^-1).
+        c_inv = inv3(c)
         basis = np.stack([np.broadcast_to(_I3, c.shape), c, c_inv], axis=-3)
-        basis = basis.reshape(c.shape[:-2] + (3, 9))
         coef = np.zeros(c.shape[:-2] + (3, 3))
         coef[..., 0, 0] = w2
         coef[..., 0, 2] = coef[..., 2, 0] = i3 * (w13 + w23 * i1)
         coef[..., 1, 2] = coef[..., 2, 1] = -w23 * i3
         coef[..., 2, 2] = w33 * i3 ** 2 + w3 * i3
-        rank_one = np.matmul(np.swapaxes(basis, -1, -2), np.matmul(coef, basis))
-        tangent = rank_one.reshape(c.shape + (3, 3)) - _as_fourth_order(w2) * _SYM_IDENTITY
-        tangent -= _as_fourth_order(w3 * i3) * _sym_product(c_inv, c_inv)
-        tangent *= 4.0
-        return self._pk2(c, i1, i2, i3, c_inv), tangent
+        return self._pk2(c, i1, i2, i3, c_inv), InvariantTangent(coef, basis, w2, w3 * i3, c_inv)
 
 
 def _invariants(c: NDArray[np.float64]
@@ -145,7 +170,7 @@ def _invariants(c: NDArray[np.float64]
     """I1 = tr C, I2 = (I1^2 - tr C^2)/2, I3 = det C, each (...), from C (..., 3, 3)."""
     i1 = np.trace(c, axis1=-2, axis2=-1)
     i2 = 0.5 * (i1 ** 2 - np.einsum("...ij,...ji->...", c, c))
-    return i1, i2, _det3(c)
+    return i1, i2, det3(c)
 
 
 def _cofactor3(a: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -154,14 +179,14 @@ def _cofactor3(a: NDArray[np.float64]) -> NDArray[np.float64]:
     return np.stack([np.cross(r1, r2), np.cross(r2, r0), np.cross(r0, r1)], axis=-2)
 
 
-def _det3(a: NDArray[np.float64]) -> NDArray[np.float64]:
+def det3(a: NDArray[np.float64]) -> NDArray[np.float64]:
     """det A (...) of (..., 3, 3) by the triple product."""
     return np.einsum("...i,...i->...", a[..., 0, :], np.cross(a[..., 1, :], a[..., 2, :]))
 
 
-def _inv3(a: NDArray[np.float64]) -> NDArray[np.float64]:
+def inv3(a: NDArray[np.float64]) -> NDArray[np.float64]:
     """A^-1 (..., 3, 3) = cof(A)^T / det A."""
-    return np.swapaxes(_cofactor3(a), -1, -2) / _det3(a)[..., None, None]
+    return np.swapaxes(_cofactor3(a), -1, -2) / det3(a)[..., None, None]
 
 
 @dataclass(frozen=True)

@@ -308,6 +308,10 @@ class RigidBodies:
             k_z[rows, cols] = np.asarray(k_z[rows, cols]).ravel() + g.ravel()
         return b.T @ f, k_z
 
+    def block_reduction(self, indptr: NDArray[np.int32], indices: NDArray[np.int32]) -> BlockReduction:
+        """``reduce`` for nodal matrices of one fixed CSR pattern (``BlockReduction``)."""
+        return BlockReduction(self, indptr, indices)
+
     def reduce_matrix(self, A_full: sp.spmatrix) -> sp.csr_matrix:
         """``B^T A B`` (n_dof, n_dof) of a nodal matrix A (3n, 3n), e.g. tissue mass or damping."""
         b = self.tangent_map()
@@ -345,3 +349,97 @@ class RigidBodies:
         rows = np.broadcast_to(dofs[:, :, None], blocks.shape).ravel()
         cols = np.broadcast_to(dofs[:, None, :], blocks.shape).ravel()
         return sp.coo_matrix((blocks.ravel(), (rows, cols)), shape=(self.n_dof, self.n_dof)).tocsr()
+
+
+class BlockReduction:
+    """``B^T K B + G`` (``RigidBodies.reduce``) for nodal matrices K on one fixed CSR pattern.
+
+    The pattern (3n x 3n, sorted indices) must consist of full 3 x 3 node blocks, as the
+    element assemblies produce. Each block K_AB of nodes A, B is mapped by the tie maps
+    T = [I, -[r]] of tied nodes (identity for free nodes): free-free blocks are copied,
+    free-tied ones become K_AB T_B (3 x 6) and T_A^T K_AB (6 x 3), tied-tied ones
+    T_A^T K_AB T_B (6 x 6), all scattered onto a reduced pattern fixed at construction (the
+    union of these targets and every bone-bone block, so joint and moment tangents fit in too).
+    Every call then returns a CSR matrix with the same ``indptr`` and ``indices`` arrays, which a
+    factorisation can reuse its analysis on (``solver.linalg.Refactorizer``).
+    """
+
+    def __init__(self, bodies: RigidBodies, indptr: NDArray[np.int32], indices: NDArray[np.int32]) -> None:
+        self.bodies = bodies
+        n = bodies.n_nodes
+        rows = np.repeat(np.arange(3 * n), np.diff(indptr))
+        node_keys = (rows // 3) * n + indices // 3
+        blocks, first = np.unique(node_keys, return_index=True)
+        if len(blocks) * 9 != len(indices):
+            raise ValueError("nodal pattern is not made of full 3 x 3 node blocks")
+        a, b = blocks // n, blocks % n
+        # entry (i, k) of block (A, B): row 3A+i holds the blocks of A in column order, 3 each
+        col_offset = first - indptr[3 * a]                                    # 3 * (rank of B in row A)
+        comp = np.arange(3)
+        self.gather = (indptr[3 * a[:, None, None] + comp[None, :, None]]
+                       + col_offset[:, None, None] + comp[None, None, :])    # (nb, 3, 3)
+        bone = bodies.bone_of_node
+        free_index = np.full(n, -1, dtype=np.int64)
+        free_index[bodies.free_nodes] = np.arange(bodies.n_free)
+        nf = 3 * bodies.n_free
+        node_dofs = np.where((bone >= 0)[:, None], nf + 6 * bone[:, None] + np.arange(6),
+                             np.where(np.arange(6) < 3, 3 * free_index[:, None] + np.arange(6), -1))
+        tied_a, tied_b = bone[a] >= 0, bone[b] >= 0
+        kinds = [(np.flatnonzero(~tied_a & ~tied_b), False, False), (np.flatnonzero(~tied_a & tied_b), False, True),
+                 (np.flatnonzero(tied_a & ~tied_b), True, False), (np.flatnonzero(tied_a & tied_b), True, True)]
+        targets = [(node_dofs[a[sel], :(6 if ta else 3)][:, :, None] * bodies.n_dof
+                    + node_dofs[b[sel], :(6 if tb else 3)][:, None, :]).ravel() for sel, ta, tb in kinds]
+        bone_dofs = nf + np.arange(6 * bodies.n_bones)
+        keys, inverse = np.unique(np.concatenate(
+            targets + [(bone_dofs[:, None] * bodies.n_dof + bone_dofs[None, :]).ravel()]), return_inverse=True)
+        split = np.cumsum([t.size for t in targets])
+        self.copy_source = self.gather[kinds[0][0]].ravel()                  # free-free: data -> data
+        self.copy_target = inverse[:split[0]]
+        self.mapped = [(self.gather[sel], a[sel] if ta else None, b[sel] if tb else None)
+                       for sel, ta, tb in kinds[1:]]
+        self.mapped_target = inverse[split[0]:split[-1]]
+        self.bone_positions = inverse[split[-1]:].reshape(len(bone_dofs), len(bone_dofs))
+        self.nnz = len(keys)
+        self.indices = (keys % bodies.n_dof).astype(np.int32)
+        self.indptr = np.concatenate([[0], np.cumsum(np.bincount(keys // bodies.n_dof,
+                                                                 minlength=bodies.n_dof))]).astype(np.int32)
+
+    def matrix(self, data: NDArray[np.float64]) -> sp.csr_matrix:
+        """A reduced matrix (n_dof, n_dof) from its data (nnz,) on the fixed reduced pattern."""
+        n = self.bodies.n_dof
+        return sp.csr_matrix((data, self.indices, self.indptr), shape=(n, n))
+
+    def reduce(self, f_full: ArrayLike, data: NDArray[np.float64]) -> tuple[FloatArray, sp.csr_matrix]:
+        """``RigidBodies.reduce(f_full, K)`` for K given by its CSR data (nnz,) on the pattern."""
+        bodies = self.bodies
+        arm = np.zeros((bodies.n_nodes, 3))
+        arm[bodies.tied_node] = bodies.tied_arms()
+        values = []
+        for gather, node_a, node_b in self.mapped:
+            k = data[gather]                                                  # (c, 3, 3)
+            if node_b is not None:                                            # K T_B = [K, -K [r_B]]
+                k = np.concatenate([k, -_cross_rows(k, arm[node_b])], axis=2)
+            if node_a is not None:                                            # T_A^T K = [K; [r_A] K]
+                k = np.concatenate([k, _cross_columns(arm[node_a], k)], axis=1)
+            values.append(k.ravel())
+        out = np.bincount(self.mapped_target, weights=np.concatenate(values), minlength=self.nnz)
+        out[self.copy_target] = data[self.copy_source]
+        f = np.asarray(f_full, dtype=float).ravel()
+        g, _, _ = bodies._geometric_blocks(f)
+        rot = 6 * np.arange(bodies.n_bones)[:, None] + np.arange(3, 6)       # rows of the bone block
+        out[self.bone_positions[rot[:, :, None], rot[:, None, :]]] += g
+        return bodies.tangent_map().T @ f, self.matrix(out)
+
+
+def _cross_rows(k: FloatArray, r: FloatArray) -> FloatArray:
+    """``K [r]`` (c, 3, 3) for K (c, 3, 3), r (c, 3): row i is K_i x r."""
+    r = r[:, None, :]
+    return np.stack([k[..., 1] * r[..., 2] - k[..., 2] * r[..., 1], k[..., 2] * r[..., 0] - k[..., 0] * r[..., 2],
+                     k[..., 0] * r[..., 1] - k[..., 1] * r[..., 0]], axis=-1)
+
+
+def _cross_columns(r: FloatArray, k: FloatArray) -> FloatArray:
+    """``[r] K`` (c, 3, m) for r (c, 3), K (c, 3, m): column j is r x K_j."""
+    r = r[:, :, None]
+    return np.stack([r[:, 1] * k[:, 2] - r[:, 2] * k[:, 1], r[:, 2] * k[:, 0] - r[:, 0] * k[:, 2],
+                     r[:, 0] * k[:, 1] - r[:, 1] * k[:, 0]], axis=1)

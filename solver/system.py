@@ -22,6 +22,7 @@ from numpy.typing import NDArray
 
 from solver.assembly import MembraneAssembler, SolidAssembler
 from solver.contact import CylinderContact, SelfContact
+from solver.errors import InvalidModelError
 from solver.handarm import BONES, SKIN_GROUPS, TISSUE_REGIONS, HandArmMesh
 from solver.joints import Joints, ground_springs, springs_from_parameters
 from solver.materials import LinearElasticMembrane, MooneyRivlin
@@ -91,25 +92,81 @@ class HandArmSystem:
         self.finger_groups = [SKIN_GROUPS.index(f) for f in FINGERS]
         self.finger_joints = [[f"{f}_dip", f"{f}_pip", f"{f}_mcp"] for f in FINGERS]
         self.moment_ratio = np.array([params.moment_ratio_dip, params.moment_ratio_pip, params.moment_ratio_mcp])
+        self._build_scatter_maps()
+
+    def _build_scatter_maps(self) -> None:
+        """Positions of the skin, ground-spring and contact-face entries in the solid's CSR
+        pattern (which holds them all: skin faces are tetra faces, the ground springs diagonal),
+        and the fixed reduced pattern (``solver.rigid.BlockReduction``). Assembling every nodal
+        matrix straight into one data array replaces sparse sums, and the reduced tangent then
+        has the same pattern at every iteration. Raises InvalidModelError if a skin or contact
+        face is not a face of the tetra10 mesh."""
+        pat = self.solid.pattern
+        n = pat.n_dofs
+        rows = np.repeat(np.arange(n, dtype=np.int64), np.diff(pat.indptr))
+        keys = rows * n + pat.indices
+
+        def locate(r: NDArray, c: NDArray, what: str) -> NDArray[np.int64]:
+            k = np.asarray(r, dtype=np.int64) * n + c
+            pos = np.minimum(np.searchsorted(keys, k), len(keys) - 1)
+            if not np.array_equal(keys[pos], k):
+                raise InvalidModelError(f"{what} entries outside the tetra10 mesh's sparsity pattern: skin "
+                                        "faces must be faces of the tetrahedra, ground nodes their nodes",
+                                        stage="assembly")
+            return pos
+
+        skin = self.skin.pattern
+        skin_rows = np.repeat(np.arange(n, dtype=np.int64), np.diff(skin.indptr))
+        self._skin_positions = locate(skin_rows, skin.indices, "skin")
+        ground = self.ground.tocoo()
+        self._ground_positions, self._ground_values = locate(ground.row, ground.col, "ground"), ground.data
+        dofs = self.contact.dofs                                                 # (s, 18)
+        self._contact_positions = locate(np.broadcast_to(dofs[:, :, None], dofs.shape + (18,)),
+                                         np.broadcast_to(dofs[:, None, :], dofs.shape + (18,)), "contact")
+        self._reduction = self.bodies.block_reduction(pat.indptr, pat.indices)
+        self._bone_dofs = slice(3 * self.bodies.n_free, self.n_dof)
 
     @property
     def n_dof(self) -> int:
         return self.bodies.n_dof
 
     def evaluate(self, u: NDArray[np.float64], offset_m: float) -> Evaluation:
-        """Reduced residual (internal minus contact forces, applied moments excluded) and tangent."""
-        f_solid, k_solid = self.solid.residual_and_tangent(u)
-        f_skin, k_skin = self.skin.residual_and_tangent(u)
+        """Reduced residual (internal minus contact forces, applied moments excluded) and tangent.
+
+        The nodal tangent K_solid + K_skin + K_ground - K_contact is summed as CSR data on the
+        solid's pattern and reduced on a fixed pattern (``_build_scatter_maps``); only active
+        self-contact pairs, which couple nodes of different digits, go through sparse products
+        (the reduced pattern then grows by their entries for as long as they are active).
+        """
+        f_solid, k_data = self.solid.residual_and_tangent_data(u)
+        f_skin, k_skin = self.skin.residual_and_tangent_data(u)
         c = self.contact.evaluate(u, offset_m)
         f_self, k_self, n_self = self.self_contact.evaluate(u)
+        k_data[self._skin_positions] += k_skin
+        k_data[self._ground_positions] += self._ground_values
+        np.subtract.at(k_data, self._contact_positions[c.tangent_faces], c.tangent_blocks)
         uf = u.reshape(-1)
         f_full = f_solid + f_skin + self.ground @ uf - c.force - f_self
-        k_full = (k_solid + k_skin + self.ground - c.tangent - k_self).tocsr()
-        f_z, k_z = self.bodies.reduce(f_full, k_full)
+        f_z, k_z = self._reduction.reduce(f_full, k_data)
         f_j, k_j = self.joints.force_and_tangent()
+        k_z = self._add_bone_block(k_z, k_j, 1.0)
+        if n_self:
+            k_z = (k_z - self.bodies.reduce_matrix(k_self)).tocsr()
         moments = np.column_stack([self.joints.moment_load(j, self.moment_ratio, conservative=True) for j in self.finger_joints])
         moment_tangents = [self.joints.moment_load_tangent(j, self.moment_ratio, conservative=True) for j in self.finger_joints]
-        return Evaluation(f_z + f_j, (k_z + k_j).tocsr(), moments, moment_tangents, c, f_full, n_self)
+        return Evaluation(f_z + f_j, k_z, moments, moment_tangents, c, f_full, n_self)
+
+    def _add_bone_block(self, k_z: sp.csr_matrix, k_bones: sp.csr_matrix, scale: float) -> sp.csr_matrix:
+        """k_z + scale * k_bones for k_bones (n_dof, n_dof) non-zero on bone dofs only (joint and
+        moment tangents), in place on k_z's data when k_z has the fixed reduced pattern."""
+        bones = self._bone_dofs
+        dense = k_bones[bones, bones].toarray()
+        red = self._reduction
+        if k_z.indices is red.indices or (np.array_equal(k_z.indptr, red.indptr)
+                                          and np.array_equal(k_z.indices, red.indices)):
+            k_z.data[red.bone_positions] += scale * dense
+            return k_z
+        return (k_z + scale * k_bones).tocsr()
 
     def residual(self, ev: Evaluation, scales: NDArray[np.float64]) -> NDArray[np.float64]:
         """Reduced residual with the finger moments scaled by ``scales`` (4,)."""
@@ -117,7 +174,10 @@ class HandArmSystem:
 
     def tangent(self, ev: Evaluation, scales: NDArray[np.float64]) -> sp.csr_matrix:
         """Tangent of ``residual`` with respect to the unknowns at fixed scales."""
-        return (ev.tangent - sum(s * t for s, t in zip(scales, ev.moment_tangents))).tocsr()
+        k = sp.csr_matrix((ev.tangent.data.copy(), ev.tangent.indices, ev.tangent.indptr), shape=ev.tangent.shape)
+        for s, t in zip(scales, ev.moment_tangents):
+            k = self._add_bone_block(k, t, -float(s))
+        return k
 
     def finger_force_gradient(self, c) -> sp.csr_matrix:
         """(4, n_dof): derivative of each finger's normal contact force w.r.t. the unknowns."""

@@ -474,3 +474,27 @@ def test_no_volumetric_locking_lame_sphere(nu: float) -> None:
     assert abs(e_fine) < 0.01
     assert abs(e_coarse) / abs(e_fine) > 2.5
     assert sphere_compliance_error(*fine, mat, linear_tet4=True) < -0.3
+
+
+def test_invariant_pull_back_equals_the_expanded_material_tensor() -> None:
+    """The closed-form pull-back of the Mooney-Rivlin terms (``invariant_tangents``) against the
+    generic pull-back of the expanded CC (``tangents``) at a finite deformation, and the data
+    form of the tangent on the fixed pattern at two states."""
+    nodes, tets = cube_tet10(2, jitter=0.2)
+    solid = SolidAssembler(nodes, tets, [HAND], np.zeros(len(tets), int))
+    rng = np.random.default_rng(12)
+    u = nodes @ (random_f(rng) - np.eye(3)).T + 0.02 * rng.standard_normal(nodes.shape)
+    f = solid.kernel.deformation_gradient(u)
+    c = np.einsum("...ji,...jk->...ik", f, f)
+    s, cc = HAND.pk2_and_tangent(c)
+    s_terms, terms = HAND.pk2_and_tangent_terms(c)
+    np.testing.assert_array_equal(s, s_terms)
+    expanded = solid.kernel.tangents(f, s, cc)
+    closed = solid.kernel.invariant_tangents(f, s, terms)
+    assert np.abs(closed - expanded).max() < 1e-11 * np.abs(expanded).max()
+    force, data = solid.residual_and_tangent_data(u)
+    _, k = solid.residual_and_tangent(u)
+    np.testing.assert_array_equal(k.data, data)
+    assert np.array_equal(k.indices, solid.pattern.indices) and np.array_equal(k.indptr, solid.pattern.indptr)
+    _, data0 = solid.residual_and_tangent_data(np.zeros_like(u))
+    assert data0.shape == data.shape and np.abs(data0 - data).max() > 1e-3 * np.abs(data).max()

@@ -105,3 +105,24 @@ def test_peak_pressure_rises_with_grip_force(table4_sweep):
 def test_peak_pressure_highest_under_index_and_middle(table4_sweep):
     for force, p in table4_sweep.items():
         assert max(p, key=p.get) in ("index", "middle"), (force, p)
+
+
+def test_trust_region_grows_after_predicted_steps_and_shrinks_after_surprises():
+    """``_adapt_radius``: the next correction after a step of fraction t along dz is predicted as
+    (1 - t)|dz|; at least half that decrease doubles the radius (capped), growth halves it
+    (never below the base caps), anything between keeps it."""
+    s = GripSettings()
+    solver = GripSolver(None, 30.0, s)
+    assert solver._adapt_radius(4.0, 0.2, 10.0, 8.9) == 8.0            # 8.9 <= (1 - 0.1) 10
+    assert solver._adapt_radius(s.trust_max_factor, 0.2, 10.0, 1.0) == s.trust_max_factor
+    assert solver._adapt_radius(4.0, 0.2, 10.0, 9.5) == 4.0            # between: unchanged
+    assert solver._adapt_radius(4.0, 0.2, 10.0, 10.5) == 2.0           # grew: halved
+    assert solver._adapt_radius(1.0, 0.2, 10.0, 10.5) == 1.0           # not below the base caps
+
+
+def test_grip_converges_in_few_newton_iterations(gripped):
+    """The adaptive trust region and the simplified-Newton convergence test (docs/grip.md): with
+    the fixed 0.02 rad / 0.5 mm cap the same grip took 66 iterations."""
+    _, state = gripped
+    assert state.iterations <= 50, [(s.load_factor, s.iterations) for s in state.steps]
+    assert all(s.cutbacks == 0 for s in state.steps)

@@ -34,3 +34,61 @@ def test_singular_matrix_is_an_error_not_a_number(n):
     A[0, 1] = A[1, 0] = A[1, 1] = A[0, 0] = 1.0
     with pytest.raises(ConvergenceError, match="singular"):
         factorize(A.tocsr()).solve(np.ones(n))
+
+
+def _perturbed(A: sp.csr_matrix, rng: np.random.Generator) -> sp.csr_matrix:
+    """A with the same pattern and values changed by up to 20 %."""
+    B = A.copy()
+    B.data = B.data * (1.0 + 0.2 * rng.uniform(-1.0, 1.0, B.nnz))
+    return B
+
+
+def test_refactorizer_reuses_the_analysis_for_one_pattern():
+    """A Newton-like sequence: same pattern, new values, then a subset pattern (explicit zeros)
+    and a pattern with new entries; every solve exact, analyses only where the pattern grows."""
+    from solver.linalg import Refactorizer
+
+    rng = np.random.default_rng(5)
+    n = SMALL + 300
+    A = (_laplacian(n) + sp.random(n, n, density=0.002, random_state=3) * 0.1).tocsr()
+    A.sort_indices()
+    ref = Refactorizer()
+    x = rng.standard_normal((n, 5))
+    for k in range(3):
+        M = _perturbed(A, rng)
+        np.testing.assert_allclose(ref.factorize(M).solve(M @ x), x, rtol=1e-8, atol=1e-10)
+        np.testing.assert_allclose(ref.factorize(M).solve(M @ x[:, 0]), x[:, 0], rtol=1e-8, atol=1e-10)
+    assert ref.analyses == 1 and ref.factorizations == 6
+    sub = A.tolil()
+    sub[0, 1] = 0.0
+    sub = sub.tocsr()
+    sub.eliminate_zeros()
+    assert sub.nnz == A.nnz - 1
+    np.testing.assert_allclose(ref.factorize(sub).solve(sub @ x), x, rtol=1e-8, atol=1e-10)
+    assert ref.analyses == 1
+    grown = (A + sp.coo_matrix(([0.05], ([0], [n - 1])), shape=(n, n))).tocsr()
+    np.testing.assert_allclose(ref.factorize(grown).solve(grown @ x), x, rtol=1e-8, atol=1e-10)
+    assert ref.analyses == 2
+
+
+def test_refactorizer_factor_is_valid_until_the_next_factorize():
+    from solver.linalg import Refactorizer
+
+    A = (_laplacian(SMALL + 10) + 0.5 * sp.eye(SMALL + 10)).tocsr()
+    ref = Refactorizer()
+    first = ref.factorize(A)
+    ref.factorize(2.0 * A)
+    with pytest.raises(RuntimeError, match="replaced"):
+        first.solve(np.ones(SMALL + 10))
+
+
+def test_refactorizer_singular_matrix_is_an_error_not_a_number():
+    from solver.linalg import Refactorizer
+
+    n = SMALL + 1
+    ref = Refactorizer()
+    ref.factorize((2.0 * sp.eye(n)).tocsr())
+    A = sp.eye(n, format="lil") * 2.0
+    A[0, 1] = A[1, 0] = A[1, 1] = A[0, 0] = 1.0
+    with pytest.raises(ConvergenceError, match="singular"):
+        ref.factorize(A.tocsr()).solve(np.ones(n))

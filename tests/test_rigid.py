@@ -310,3 +310,43 @@ def test_from_mesh_and_a_bone_without_tied_nodes() -> None:
     np.testing.assert_allclose(f_z[bodies.bone_dof(0)][:3], f[0:3] + f[3:6])
     np.testing.assert_allclose(f_z[bodies.bone_dof(1)], 0.0)
     np.testing.assert_allclose(k_z.toarray()[bodies.bone_dof(1)], 0.0)
+
+
+def test_block_reduction_matches_finite_differences_on_a_fixed_pattern() -> None:
+    """``BlockReduction`` (the grip's reduction on a fixed CSR pattern) against central differences
+    of the reduced residual at a finitely rotated state, and its pattern the same at two states."""
+    rng = np.random.default_rng(11)
+    bodies, nodes = two_bone_model(rng)
+    pairs, k, rest = spring_network(10, rng)
+    load = rng.normal(size=(10, 3))
+    u = bodies.expand(random_increment(bodies, rng, 0.8, 5e-3), np.zeros((10, 3)))
+    f, kk = spring_force_and_tangent(nodes + u, pairs, k, rest, load)
+    reduction = bodies.block_reduction(kk.indptr, kk.indices)
+    f_z, k_z = reduction.reduce(f, kk.data)
+    saved, h = bodies.state(), 1e-6
+    fd = np.zeros((bodies.n_dof, bodies.n_dof))
+    for i in range(bodies.n_dof):
+        e = np.zeros(bodies.n_dof)
+        e[i] = h
+        cols = []
+        for sign in (1.0, -1.0):
+            up = bodies.expand(sign * e, u)
+            cols.append(bodies.tangent_map().T @ spring_force_and_tangent(nodes + up, pairs, k, rest, load)[0])
+            bodies.restore(saved)
+        fd[:, i] = (cols[0] - cols[1]) / (2 * h)
+    assert np.abs(k_z.toarray() - fd).max() < 1e-6 * np.abs(fd).max()
+    np.testing.assert_allclose(f_z, bodies.tangent_map().T @ f, rtol=1e-13, atol=1e-13)
+    u2 = bodies.expand(random_increment(bodies, rng, 0.3, 1e-3), u)
+    f2, kk2 = spring_force_and_tangent(nodes + u2, pairs, k, rest, load)
+    assert np.array_equal(kk2.indices, kk.indices)
+    k_z2 = reduction.reduce(f2, kk2.data)[1]
+    assert np.array_equal(k_z2.indptr, k_z.indptr) and np.array_equal(k_z2.indices, k_z.indices)
+    bone_rows = slice(3 * bodies.n_free, bodies.n_dof)
+    assert k_z[bone_rows, bone_rows].nnz == (6 * bodies.n_bones) ** 2        # room for joint tangents
+
+
+def test_block_reduction_rejects_a_pattern_without_full_node_blocks() -> None:
+    bodies, _ = two_bone_model(np.random.default_rng(1))
+    k = sp.identity(30, format="csr")
+    with pytest.raises(ValueError, match="3 x 3 node blocks"):
+        bodies.block_reduction(k.indptr, k.indices)
