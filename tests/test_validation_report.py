@@ -1,0 +1,37 @@
+"""The validation report's reference data and error measure (scripts/validate.py)."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+SPEC = importlib.util.spec_from_file_location("validate", Path(__file__).resolve().parents[1] / "scripts" / "validate.py")
+validate = importlib.util.module_from_spec(SPEC)
+sys.modules["validate"] = validate
+SPEC.loader.exec_module(validate)
+
+
+def test_table4_transcription_gives_the_papers_own_13_percent():
+    """MODEL.md 6: the paper's model is off the measurements by 13 % on average over the 16 cells."""
+    paper = {f: np.array(v, dtype=float) for f, v in validate.TABLE4_PAPER_KPA.items()}
+    assert validate.mape(paper, validate.FORCES_N) == pytest.approx(13.0, abs=0.5)
+
+
+def test_mape_of_a_known_error():
+    model = {f: 1.1 * np.array(v, dtype=float) for f, v in validate.TABLE4_MEASURED_KPA.items()}
+    assert validate.mape(model, validate.FORCES_N) == pytest.approx(10.0)
+    model[20] = np.array(validate.TABLE4_MEASURED_KPA[20]) * 0.5
+    assert validate.mape(model, [20]) == pytest.approx(50.0)
+    assert validate.mape(model, validate.FORCES_N) == pytest.approx((3 * 10 + 50) / 4)
+
+
+def test_table4_rows_and_held_out_row():
+    sets = ["a"]
+    pressures = {"a": {f: np.array(v, dtype=float) for f, v in validate.TABLE4_MEASURED_KPA.items()}}
+    lines = validate.table4(sets, pressures)
+    assert any(line.startswith("| 20 (held out) |") for line in lines)
+    assert lines[-2].endswith("| 0.0 % |") and lines[-1].endswith("| 0.0 % |")
