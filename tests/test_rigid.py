@@ -172,6 +172,25 @@ def spring_force_and_tangent(x: np.ndarray, pairs: np.ndarray, k: np.ndarray, re
     return (f - load).ravel(), sp.coo_matrix((blocks.ravel(), (rows, cols)), shape=(n3, n3)).tocsr()
 
 
+def reduced_force_differences(bodies: RigidBodies, u: np.ndarray, force, nodes: np.ndarray,
+                              h: float = 1e-6) -> np.ndarray:
+    """(n_dof, n_dof) central differences of the reduced force ``B^T force(nodes + u)`` at ``u``
+    along each reduced unknown (rotations as spatial increments, B at the perturbed state), the
+    bodies' state kept."""
+    saved = bodies.state()
+    fd = np.zeros((bodies.n_dof, bodies.n_dof))
+    for i in range(bodies.n_dof):
+        e = np.zeros(bodies.n_dof)
+        e[i] = h
+        cols = []
+        for sign in (1.0, -1.0):
+            f = force(nodes + bodies.expand(sign * e, u))      # moves the bodies, then B at that state
+            cols.append(bodies.tangent_map().T @ f)
+            bodies.restore(saved)
+        fd[:, i] = (cols[0] - cols[1]) / (2 * h)
+    return fd
+
+
 def test_reduce_is_the_consistent_tangent_at_a_finitely_rotated_state() -> None:
     rng = np.random.default_rng(7)
     bodies, nodes = two_bone_model(rng)
@@ -180,18 +199,7 @@ def test_reduce_is_the_consistent_tangent_at_a_finitely_rotated_state() -> None:
     u = bodies.expand(random_increment(bodies, rng, 1.0, 5e-3), np.zeros((10, 3)))
     f_z, k_z = bodies.reduce(*spring_force_and_tangent(nodes + u, pairs, k, rest, load))
     k_z = k_z.toarray()
-    saved, h = bodies.state(), 1e-6
-    fd = np.zeros_like(k_z)
-    for i in range(bodies.n_dof):
-        e = np.zeros(bodies.n_dof)
-        e[i] = h
-        cols = []
-        for sign in (1.0, -1.0):
-            up = bodies.expand(sign * e, u)
-            f, _ = spring_force_and_tangent(nodes + up, pairs, k, rest, load)
-            cols.append(bodies.tangent_map().T @ f)
-            bodies.restore(saved)
-        fd[:, i] = (cols[0] - cols[1]) / (2 * h)
+    fd = reduced_force_differences(bodies, u, lambda x: spring_force_and_tangent(x, pairs, k, rest, load)[0], nodes)
     assert np.abs(k_z - fd).max() < 1e-6 * np.abs(k_z).max()
     geometric = bodies.geometric_stiffness(spring_force_and_tangent(nodes + u, pairs, k, rest, load)[0])
     assert np.abs(geometric.toarray()).max() > 1e-3 * np.abs(k_z).max()     # the term matters here
@@ -323,17 +331,7 @@ def test_block_reduction_matches_finite_differences_on_a_fixed_pattern() -> None
     f, kk = spring_force_and_tangent(nodes + u, pairs, k, rest, load)
     reduction = bodies.block_reduction(kk.indptr, kk.indices)
     f_z, k_z = reduction.reduce(f, kk.data)
-    saved, h = bodies.state(), 1e-6
-    fd = np.zeros((bodies.n_dof, bodies.n_dof))
-    for i in range(bodies.n_dof):
-        e = np.zeros(bodies.n_dof)
-        e[i] = h
-        cols = []
-        for sign in (1.0, -1.0):
-            up = bodies.expand(sign * e, u)
-            cols.append(bodies.tangent_map().T @ spring_force_and_tangent(nodes + up, pairs, k, rest, load)[0])
-            bodies.restore(saved)
-        fd[:, i] = (cols[0] - cols[1]) / (2 * h)
+    fd = reduced_force_differences(bodies, u, lambda x: spring_force_and_tangent(x, pairs, k, rest, load)[0], nodes)
     assert np.abs(k_z.toarray() - fd).max() < 1e-6 * np.abs(fd).max()
     np.testing.assert_allclose(f_z, bodies.tangent_map().T @ f, rtol=1e-13, atol=1e-13)
     u2 = bodies.expand(random_increment(bodies, rng, 0.3, 1e-3), u)
