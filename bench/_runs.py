@@ -8,6 +8,7 @@ import platform
 import subprocess
 import sys
 from datetime import date
+from typing import Callable
 
 
 def per_resolution(script: str, resolutions: list[str]) -> list[dict]:
@@ -21,3 +22,14 @@ def per_resolution(script: str, resolutions: list[str]) -> list[dict]:
 
 def machine_line() -> str:
     return f"machine: {platform.node()} {platform.machine()}, {os.cpu_count()} cores; date {date.today()}\n"
+
+
+def rows_for(script: str, argv: list[str], one: Callable[[str], dict], default: list[str]) -> list[dict] | None:
+    """A benchmark's rows, one process per resolution (``argv`` or ``default``), after printing
+    the machine line; in such a child process (``--one RES``) print ``one(RES)`` and return None."""
+    if argv[:1] == ["--one"]:
+        print(json.dumps(one(argv[1])))
+        return None
+    rows = per_resolution(script, argv or default)
+    print(machine_line())
+    return rows

@@ -8,7 +8,6 @@ Markdown table to paste into docs/benchmarks.md with the machine and date.
 
 from __future__ import annotations
 
-import json
 import resource
 import sys
 from pathlib import Path
@@ -77,13 +76,11 @@ def _linear_solvers(K) -> dict[str, float]:
 
 
 def main(argv: list[str]) -> None:
-    from _runs import machine_line, per_resolution
+    from _runs import rows_for
 
-    if argv[:1] == ["--one"]:
-        print(json.dumps(_one(argv[1])))
+    rows = rows_for(__file__, argv, _one, ["coarse", "default"])
+    if rows is None:
         return
-    rows = per_resolution(__file__, argv or ["coarse", "default"])
-    print(machine_line())
     print("| resolution | nodes | tets | dofs | mesh s | grip s | Newton its | max RSS MB |")
     print("|---|---|---|---|---|---|---|---|")
     for r in rows:

@@ -84,14 +84,12 @@ def _report(rows: list[dict]) -> None:
 
 
 def main(argv: list[str]) -> None:
-    from _runs import machine_line, per_resolution
+    from _runs import machine_line, rows_for
 
-    if argv[:1] == ["--one"]:
-        print(json.dumps(_one(argv[1])))
-        return
     load_before = os.getloadavg()
-    rows = per_resolution(__file__, argv or ["coarse", "default", "fine"])
-    print(machine_line())
+    rows = rows_for(__file__, argv, _one, ["coarse", "default", "fine"])
+    if rows is None:
+        return
     print(f"load average before {load_before[0]:.2f}, after {os.getloadavg()[0]:.2f}\n")
     _report(rows)
     OUT.parent.mkdir(parents=True, exist_ok=True)
