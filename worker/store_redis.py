@@ -10,7 +10,8 @@ Keys, all under ``{prefix}:``::
     workers             zset worker id -> last beat
 
 A transition WATCHes the job key, reads, and writes the record, its index entries and any result
-in one MULTI/EXEC; a concurrent write aborts the EXEC and the transition is re-read and retried.
+in one MULTI/EXEC; a concurrent write aborts the EXEC and the transition is re-read and retried
+(redis-py's ``Redis.transaction``).
 """
 
 from __future__ import annotations
@@ -50,29 +51,27 @@ class RedisStore(Store):
     def insert(self, jobs: list[JobRecord], batch: BatchRecord | None = None,
                claim: IdempotencyClaim | None = None) -> IdempotencyClaim | None:
         claim_key = None if claim is None else self._k("idem", claim.tenant, claim.scope, claim.key)
-        with self.r.pipeline() as pipe:
-            while True:
-                try:
-                    if claim_key is not None:
-                        pipe.watch(claim_key)
-                        held = pipe.get(claim_key)
-                        if held is not None:
-                            pipe.unwatch()
-                            return IdempotencyClaim.model_validate_json(held)
-                    last = int(self.r.incrby(self._k("seq"), max(len(jobs), 1)))
-                    pipe.multi()
-                    for i, job in enumerate(jobs):
-                        job.seq = last - len(jobs) + 1 + i
-                        self._write(pipe, job)
-                        pipe.zadd(self._k("tenant", job.tenant), {job.id: job.seq})
-                    if batch is not None:
-                        pipe.set(self._k("batch", batch.id), batch.model_dump_json())
-                    if claim is not None and claim_key is not None:
-                        pipe.set(claim_key, claim.model_dump_json(), ex=int(IDEMPOTENCY_TTL_S))
-                    pipe.execute()
-                    return None
-                except redis.WatchError:
-                    continue
+
+        def attempt(pipe: redis.client.Pipeline) -> IdempotencyClaim | None:
+            if claim_key is not None:
+                pipe.watch(claim_key)
+                held = pipe.get(claim_key)
+                if held is not None:
+                    pipe.unwatch()
+                    return IdempotencyClaim.model_validate_json(held)
+            last = int(self.r.incrby(self._k("seq"), max(len(jobs), 1)))
+            pipe.multi()
+            for i, job in enumerate(jobs):
+                job.seq = last - len(jobs) + 1 + i
+                self._write(pipe, job)
+                pipe.zadd(self._k("tenant", job.tenant), {job.id: job.seq})
+            if batch is not None:
+                pipe.set(self._k("batch", batch.id), batch.model_dump_json())
+            if claim is not None and claim_key is not None:
+                pipe.set(claim_key, claim.model_dump_json(), ex=int(IDEMPOTENCY_TTL_S))
+            return None
+
+        return self.r.transaction(attempt, value_from_callable=True)
 
     def get(self, job_id: str) -> JobRecord | None:
         raw = self.r.get(self._k("job", job_id))
@@ -80,26 +79,23 @@ class RedisStore(Store):
 
     def _cas(self, job_id: str, change: Change, completion: Completion | None) -> JobRecord | None:
         key = self._k("job", job_id)
-        with self.r.pipeline() as pipe:
-            while True:
-                try:
-                    pipe.watch(key)
-                    raw = pipe.get(key)
-                    new = None if raw is None else change(JobRecord.model_validate_json(raw))
-                    if new is None:
-                        pipe.unwatch()
-                        return None
-                    pipe.multi()
-                    self._write(pipe, new)
-                    if completion is not None:
-                        pipe.set(self._k("result", job_id), completion.document)
-                        for name, data in completion.artifacts.items():
-                            pipe.set(self._k("artifact", job_id, name), data)
-                        pipe.set(self._k("dedup", new.tenant, new.dedup_key), job_id)
-                    pipe.execute()
-                    return new
-                except redis.WatchError:
-                    continue
+
+        def attempt(pipe: redis.client.Pipeline) -> JobRecord | None:
+            raw = pipe.get(key)
+            new = None if raw is None else change(JobRecord.model_validate_json(raw))
+            if new is None:
+                pipe.unwatch()
+                return None
+            pipe.multi()
+            self._write(pipe, new)
+            if completion is not None:
+                pipe.set(self._k("result", job_id), completion.document)
+                for name, data in completion.artifacts.items():
+                    pipe.set(self._k("artifact", job_id, name), data)
+                pipe.set(self._k("dedup", new.tenant, new.dedup_key), job_id)
+            return new
+
+        return self.r.transaction(attempt, key, value_from_callable=True)
 
     def list_jobs(self, tenant: str, status: str | None, before_seq: int | None,
                   limit: int) -> list[JobRecord]:
@@ -135,33 +131,26 @@ class RedisStore(Store):
 
     def delete(self, job_id: str) -> bool:
         key = self._k("job", job_id)
-        with self.r.pipeline() as pipe:
-            while True:
-                try:
-                    pipe.watch(key)
-                    raw = pipe.get(key)
-                    if raw is None:
-                        pipe.unwatch()
-                        return False
-                    job = JobRecord.model_validate_json(raw)
-                    if job.status not in TERMINAL:
-                        pipe.unwatch()
-                        return False
-                    dedup = self._k("dedup", job.tenant, job.dedup_key)
-                    idem = self._k("idem", job.tenant, "simulation", job.idempotency_key or "")
-                    pipe.watch(dedup, idem)
-                    drop = [k for k, v in ((dedup, pipe.get(dedup)), (idem, pipe.get(idem)))
-                            if v is not None and _points_to(k == dedup, v, job_id)]
-                    pipe.multi()
-                    pipe.delete(key, self._k("result", job_id),
-                                *[self._k("artifact", job_id, n) for n in job.artifacts], *drop)
-                    pipe.zrem(self._k("tenant", job.tenant), job_id)
-                    pipe.zrem(self._k("running"), job_id)
-                    pipe.zrem(self._k("queued"), job_id)
-                    pipe.execute()
-                    return True
-                except redis.WatchError:
-                    continue
+
+        def attempt(pipe: redis.client.Pipeline) -> bool:
+            raw = pipe.get(key)
+            job = None if raw is None else JobRecord.model_validate_json(raw)
+            if job is None or job.status not in TERMINAL:
+                pipe.unwatch()
+                return False
+            dedup = self._k("dedup", job.tenant, job.dedup_key)
+            idem = self._k("idem", job.tenant, "simulation", job.idempotency_key or "")
+            pipe.watch(dedup, idem)
+            drop = [k for k, v in ((dedup, pipe.get(dedup)), (idem, pipe.get(idem)))
+                    if v is not None and _points_to(k == dedup, v, job_id)]
+            pipe.multi()
+            pipe.delete(key, self._k("result", job_id), *[self._k("artifact", job_id, n) for n in job.artifacts], *drop)
+            pipe.zrem(self._k("tenant", job.tenant), job_id)
+            pipe.zrem(self._k("running"), job_id)
+            pipe.zrem(self._k("queued"), job_id)
+            return True
+
+        return self.r.transaction(attempt, key, value_from_callable=True)
 
     def result(self, job_id: str) -> str | None:
         raw = self.r.get(self._k("result", job_id))
