@@ -15,7 +15,8 @@ def per_resolution(script: str, resolutions: list[str]) -> list[dict]:
     """Run ``script --one RES`` in its own process per resolution; its last stdout line is JSON."""
     rows = []
     for res in resolutions:
-        out = subprocess.run([sys.executable, script, "--one", res], capture_output=True, text=True, check=True)
+        out = subprocess.run([sys.executable, script, "--one", res], stdout=subprocess.PIPE, text=True,
+                             check=True)  # the child's stderr passes through: a failure says why
         rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
     return rows
 
