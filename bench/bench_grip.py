@@ -51,11 +51,8 @@ def _linear_solvers(K) -> dict[str, float]:
         "superlu_mmd_at_plus_a": _timed(lambda: spla.splu(Kc, permc_spec="MMD_AT_PLUS_A").solve(b)),
         "superlu_colamd": _timed(lambda: spla.splu(Kc, permc_spec="COLAMD").solve(b)),
     }
-    try:
-        import pypardiso
-        out["pardiso"] = _timed(lambda: pypardiso.spsolve(K.tocsr(), b))
-    except ImportError:
-        out["pardiso"] = float("nan")
+    import pypardiso
+    out["pardiso"] = _timed(lambda: pypardiso.spsolve(K.tocsr(), b))
     try:
         from sksparse.cholmod import cholesky
         sym = (0.5 * (Kc + Kc.T)).tocsc()
@@ -70,7 +67,8 @@ def _linear_solvers(K) -> dict[str, float]:
             raise RuntimeError("gmres did not converge")
     try:
         out["gmres_ilu"] = _timed(gmres_ilu)
-    except Exception:
+    except RuntimeError as exc:  # ILU breakdown or no convergence: no time to report, and why
+        print(f"gmres_ilu: {exc}", file=sys.stderr)
         out["gmres_ilu"] = float("nan")
     return out
 
