@@ -227,3 +227,61 @@ class LinearElasticMembrane:
                         ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """S (..., 2, 2) and CC (..., 2, 2, 2, 2) from the surface C (..., 2, 2)."""
         return self.pk2(c), np.broadcast_to(self.plane_stress_tensor(), c.shape + (2, 2))
+
+
+@dataclass(frozen=True)
+class WrinklingMembrane(LinearElasticMembrane):
+    """Skin as a tension-field membrane: the St Venant-Kirchhoff membrane above, relaxed so that
+    it carries no compression (it wrinkles instead), after Pipkin (1986), *The relaxed energy
+    density for isotropic elastic membranes*, IMA J. Appl. Math. 36, 85-99.
+
+    With the principal Green strains e1 >= e2 (directions v1, v2; P_a = v_a v_a^T) and
+    E_Y = ``e_pa``, the relaxed energy is the least SVK energy over the wrinkled (longer) metrics
+    the surface allows:
+
+    - taut, e2 > -nu e1 (both principal stresses positive): the SVK membrane;
+    - wrinkled, e1 > 0 >= e2 + nu e1: uniaxial tension along v1, W = E_Y e1^2 / 2,
+      S = E_Y e1 P1, CC = E_Y (P1 x P1 + e1/(e1 - e2) (P1 (.) P2 + P2 (.) P1));
+    - slack, e1 <= 0: W = 0, S = 0, CC = 0.
+
+    W is C1 across the three states (S continuous), convex, and its geometric stiffness is never
+    negative, where the bare SVK membrane, with no bending stiffness, buckles in compression on
+    the soft tissue beneath (docs/grip.md, "Skin in compression").
+    """
+
+    def _principal(self, c: NDArray[np.float64]) -> tuple[NDArray, NDArray, NDArray, NDArray]:
+        """e1, e2 (...) and P1, P2 (..., 2, 2) of E = (C - 1)/2 (P1 = 1, P2 = 0 where e1 = e2)."""
+        e = 0.5 * (c - np.eye(2))
+        mean = 0.5 * (e[..., 0, 0] + e[..., 1, 1])
+        half = 0.5 * (e[..., 0, 0] - e[..., 1, 1])
+        radius = np.hypot(half, e[..., 0, 1])
+        safe = np.where(radius > 0, radius, 1.0)
+        cos2, sin2 = np.where(radius > 0, half / safe, 1.0), e[..., 0, 1] / safe
+        p1 = 0.5 * np.stack([np.stack([1 + cos2, sin2], -1), np.stack([sin2, 1 - cos2], -1)], -2)
+        return mean + radius, mean - radius, p1, np.eye(2) - p1
+
+    def _states(self, e1: NDArray, e2: NDArray) -> tuple[NDArray, NDArray]:
+        """Boolean (...) masks: taut, wrinkled (slack is neither)."""
+        taut = e2 > -self.nu * e1
+        return taut, ~taut & (e1 > 0)
+
+    def strain_energy_density(self, c: NDArray[np.float64]) -> NDArray[np.float64]:
+        e1, e2, _, _ = self._principal(c)
+        taut, wrinkled = self._states(e1, e2)
+        return np.where(taut, super().strain_energy_density(c), np.where(wrinkled, 0.5 * self.e_pa * e1 ** 2, 0.0))
+
+    def pk2(self, c: NDArray[np.float64]) -> NDArray[np.float64]:
+        return self.pk2_and_tangent(c)[0]
+
+    def pk2_and_tangent(self, c: NDArray[np.float64]
+                        ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        e1, e2, p1, p2 = self._principal(c)
+        taut, wrinkled = self._states(e1, e2)
+        s_taut, cc_taut = LinearElasticMembrane.pk2(self, c), self.plane_stress_tensor()
+        s_wr = (self.e_pa * np.where(wrinkled, e1, 0.0))[..., None, None] * p1
+        ratio = np.where(wrinkled, e1 / np.where(wrinkled, e1 - e2, 1.0), 0.0)
+        cc_wr = self.e_pa * (_outer(p1, p1) * _as_fourth_order(wrinkled.astype(float))
+                             + _as_fourth_order(ratio) * (_sym_product(p1, p2) + _sym_product(p2, p1)))
+        s = np.where(taut[..., None, None], s_taut, s_wr)
+        cc = np.where(_as_fourth_order(taut), cc_taut, cc_wr)
+        return s, cc

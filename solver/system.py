@@ -25,7 +25,7 @@ from solver.contact import CylinderContact, SelfContact
 from solver.errors import InvalidModelError
 from solver.handarm import BONES, SKIN_GROUPS, TISSUE_REGIONS, HandArmMesh
 from solver.joints import Joints, ground_springs, springs_from_parameters
-from solver.materials import LinearElasticMembrane, MooneyRivlin
+from solver.materials import MooneyRivlin, WrinklingMembrane
 from solver.parameters import Parameters
 from solver.result import FINGERS
 from solver.rigid import RigidBodies
@@ -76,7 +76,7 @@ class HandArmSystem:
         tissues = [MooneyRivlin.from_parameters(getattr(params, f"{r}_c10_kpa"), getattr(params, f"{r}_c01_kpa"),
                                                 getattr(params, f"{r}_d1_per_mpa")) for r in TISSUE_REGIONS]
         self.solid = SolidAssembler(mesh.nodes, mesh.tets, tissues, mesh.tet_region)
-        self.skin = MembraneAssembler(mesh.nodes, mesh.skin_tris, LinearElasticMembrane(
+        self.skin = MembraneAssembler(mesh.nodes, mesh.skin_tris, WrinklingMembrane(
             params.skin_e_mpa * 1e6, params.skin_nu, params.skin_thickness_mm * 1e-3))
         self.bodies = RigidBodies.from_mesh(mesh)
         self.joints = Joints(mesh.joints, springs_from_parameters(mesh.joints, params), self.bodies)

@@ -22,11 +22,12 @@ from solver.assembly import MembraneAssembler, SolidAssembler
 from solver.elements import (TET10_EDGES, TRI6_EDGES, tet10_shape, tet10_shape_gradients,
                              tet_quadrature, tri6_shape, tri6_shape_gradients, tri_quadrature)
 from solver.errors import ConvergenceError, InvalidModelError
-from solver.materials import LinearElasticMembrane, MooneyRivlin
+from solver.materials import LinearElasticMembrane, MooneyRivlin, WrinklingMembrane
 
 HAND = MooneyRivlin.from_parameters(1.9, 3.4, 3.2)
 ARM = MooneyRivlin.from_parameters(1.5, 3.3, 3.6)
 SKIN = LinearElasticMembrane.from_parameters(1.5, 0.46, 1.5)
+WRINKLING_SKIN = WrinklingMembrane.from_parameters(1.5, 0.46, 1.5)
 
 # Faces of a VTK tetra10 as triangle6 (vertices, then the edge nodes (0,1) (1,2) (2,0)).
 TET10_FACES = np.array([[0, 1, 2, 4, 5, 6], [0, 1, 3, 4, 8, 7],
@@ -498,3 +499,25 @@ def test_invariant_pull_back_equals_the_expanded_material_tensor() -> None:
     assert np.array_equal(k.indices, solid.pattern.indices) and np.array_equal(k.indptr, solid.pattern.indptr)
     _, data0 = solid.residual_and_tangent_data(np.zeros_like(u))
     assert data0.shape == data.shape and np.abs(data0 - data).max() > 1e-3 * np.abs(data).max()
+
+
+def test_wrinkling_skin_tangent_in_mixed_states() -> None:
+    """The tension-field skin (solver.materials.WrinklingMembrane) on the curved sheet squeezed
+    along its arc and stretched across it, so taut, wrinkled and slack points all occur: the
+    assembled tangent matches finite differences of the force and the force the energy."""
+    nodes, tris = curved_sheet()
+    skin = MembraneAssembler(nodes, tris, WRINKLING_SKIN)
+    rng = np.random.default_rng(11)
+    squeeze = np.diag([0.8, 1.15, 0.8])
+    u = nodes @ squeeze.T - nodes + 0.002 * rng.standard_normal(nodes.shape)
+    e = 0.5 * (np.einsum("...ki,...kj->...ij", skin.kernel.deformation_gradient(u),
+                         skin.kernel.deformation_gradient(u)) - np.eye(2))
+    e1, e2, _, _ = WRINKLING_SKIN._principal(np.eye(2) + 2 * e)
+    taut, wrinkled = WRINKLING_SKIN._states(e1, e2)
+    assert taut.any() and wrinkled.any() and (~taut & ~wrinkled).any()
+    f, k = skin.residual_and_tangent(u)
+    assert fd_tangent_error(skin.internal_force, k, u, 3) < 1e-6
+    d = rng.standard_normal(u.size) * 1e-3
+    h = 1e-5
+    de = (skin.energy(u.ravel() + h * d) - skin.energy(u.ravel() - h * d)) / (2 * h)
+    assert de == pytest.approx(f @ d, rel=1e-6)

@@ -20,10 +20,11 @@ pytestmark = [pytest.mark.slow,
               pytest.mark.skipif(shutil.which("ccx") is None, reason="Debian's calculix-ccx is not installed")]
 
 
-@pytest.mark.xfail(strict=True, reason="measured 2026-12-13: ccx reports 22.8 N of finger contact force "
-                   "under havsim's 30 N moments (-24 %); the deck differs in skin (S6 shells with bending "
-                   "stiffness against membranes), moment direction (fixed global axes against the joint's "
-                   "conservative load), a 20 % residual handle shrink, and no self-contact; docs/calculix.md")
+@pytest.mark.xfail(strict=True, reason="measured 2026-12-13 (model 0.2.0): ccx reports 19.8 N of finger "
+                   "contact force under havsim's 30 N moments (-34 %); the deck differs in skin (S6 shells "
+                   "with bending stiffness, carrying compression, against tension-field membranes), moment "
+                   "direction (fixed global axes against the joint's conservative load), a 20 % residual "
+                   "handle shrink, and no self-contact; docs/calculix.md")
 def test_ccx_agrees_with_havsim_on_the_coarse_grip(tmp_path):
     request = SimulationRequest.model_validate({"grip_force_n": 30, "mesh": {"resolution": "coarse"}})
     grip = pipeline.run(request).result.grip

@@ -126,3 +126,18 @@ def test_grip_converges_in_few_newton_iterations(gripped):
     _, state = gripped
     assert state.iterations <= 50, [(s.load_factor, s.iterations) for s in state.steps]
     assert all(s.cutbacks == 0 for s in state.steps)
+
+
+@pytest.mark.slow
+def test_default_mesh_grip_converges_without_cutbacks():
+    """On the default mesh the compressed palmar skin once held the Newton in limit cycles (385
+    iterations with cut-backs with a bare St Venant-Kirchhoff membrane); the tension-field skin
+    (docs/elements.md) converges in about as many iterations as the coarse mesh, every step
+    ending on its criteria, and the fingers on their Table 1 shares."""
+    req = SimulationRequest.model_validate({"grip_force_n": 30.0, "mesh": {"resolution": "default"}})
+    system = HandArmSystem(build_mesh(req.hand, req.handle, req.posture, "default"), req.parameters())
+    state = GripSolver(system, 30.0).run()
+    assert state.iterations <= 60, [(s.load_factor, s.iterations) for s in state.steps]
+    assert all(s.cutbacks == 0 and s.residual_norm <= GripSettings().force_tol_n for s in state.steps)
+    forces = state.contact.group_normal_force_n[system.finger_groups]
+    np.testing.assert_allclose(forces, ALPHA * 30.0, rtol=2e-3)

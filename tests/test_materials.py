@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from solver.materials import LinearElasticMembrane, MooneyRivlin
+from solver.materials import LinearElasticMembrane, MooneyRivlin, WrinklingMembrane
 
 HAND = MooneyRivlin.from_parameters(c10_kpa=1.9, c01_kpa=3.4, d1_per_mpa=3.2)   # Table 2
 ARM = MooneyRivlin.from_parameters(c10_kpa=1.5, c01_kpa=3.3, d1_per_mpa=3.6)
@@ -161,3 +161,58 @@ def test_membrane_plane_stress_svk() -> None:
     w = skin.strain_energy_density(np.eye(2) + 2 * np.diag([e11, -skin.nu * e11]))
     assert w == pytest.approx(0.5 * skin.e_pa * e11 ** 2, rel=1e-12)
     assert tangent.shape == (2, 2, 2, 2)
+
+
+# ------------------------------------------------------------- tension-field skin (wrinkling)
+WRINKLING = WrinklingMembrane.from_parameters(e_mpa=1.5, nu=0.46, thickness_mm=1.5)
+
+
+def rotated_c(e1: float, e2: float, angle: float) -> np.ndarray:
+    """C = 1 + 2 E with principal Green strains e1, e2, the first along (cos a, sin a)."""
+    r = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
+    return np.eye(2) + 2 * r @ np.diag([e1, e2]) @ r.T
+
+
+def test_wrinkling_membrane_states_against_closed_form() -> None:
+    """Taut: the SVK membrane. Wrinkled (e2 <= -nu e1 < 0 < e1): uniaxial tension E_Y e1 along
+    the major direction, nothing across it, W = E_Y e1^2 / 2 (SVK would put S22 < 0 there).
+    Slack (e1 <= 0): no stress, no energy. Same under any in-plane rotation."""
+    m, svk, ey = WRINKLING, LinearElasticMembrane(WRINKLING.e_pa, WRINKLING.nu, WRINKLING.thickness_m), WRINKLING.e_pa
+    for angle in (0.0, 0.7, -2.1):
+        taut = rotated_c(0.1, 0.02, angle)
+        np.testing.assert_allclose(m.pk2(taut), svk.pk2(taut), rtol=1e-12)
+        assert m.strain_energy_density(taut) == pytest.approx(svk.strain_energy_density(taut), rel=1e-12)
+        v1 = np.array([np.cos(angle), np.sin(angle)])
+        wrinkled = rotated_c(0.1, -2 * m.nu * 0.1, angle)
+        assert (np.linalg.eigvalsh(svk.pk2(wrinkled)) < 0).any()
+        np.testing.assert_allclose(m.pk2(wrinkled), ey * 0.1 * np.outer(v1, v1), atol=1e-9 * ey)
+        assert m.strain_energy_density(wrinkled) == pytest.approx(0.5 * ey * 0.1 ** 2, rel=1e-12)
+        slack = rotated_c(-0.01, -0.05, angle)
+        assert np.abs(m.pk2(slack)).max() == 0.0 and m.strain_energy_density(slack) == 0.0
+        assert np.abs(m.pk2_and_tangent(slack)[1]).max() == 0.0
+
+
+def test_wrinkling_membrane_stress_continuous_across_states() -> None:
+    """S is continuous where the state changes: at e2 = -nu e1 (taut | wrinkled) and e1 = 0
+    (wrinkled | slack), from either side within O(delta)."""
+    m, delta = WRINKLING, 1e-9
+    for e1, e2 in ((0.1, -m.nu * 0.1), (0.0, -0.05)):
+        a, b = m.pk2(rotated_c(e1 + delta, e2 + delta, 0.4)), m.pk2(rotated_c(e1 - delta, e2 - delta, 0.4))
+        assert np.abs(a - b).max() < 10 * delta * m.e_pa
+
+
+@pytest.mark.parametrize("e1, e2", [(0.12, 0.03), (0.12, -0.09), (0.05, -0.3), (-0.02, -0.04), (0.08, 0.08)])
+def test_wrinkling_membrane_tangent_and_stress_derive_from_the_energy(e1: float, e2: float) -> None:
+    """S = dW/dE and CC = dS/dE against central differences in every state."""
+    m, h = WRINKLING, 1e-7
+    c = rotated_c(e1, e2, 0.9)
+    s, cc = m.pk2_and_tangent(c)
+    for k, l in ((0, 0), (1, 1), (0, 1)):
+        de = np.zeros((2, 2))
+        de[k, l] = de[l, k] = 0.5 if k != l else 1.0
+        ds = (m.pk2(c + 2 * h * de) - m.pk2(c - 2 * h * de)) / (2 * h)
+        np.testing.assert_allclose(ds, np.einsum("ijkl,kl->ij", cc, de), atol=1e-7 * m.e_pa)
+        dw = (m.strain_energy_density(c + 2 * h * de) - m.strain_energy_density(c - 2 * h * de)) / (2 * h)
+        assert dw == pytest.approx(np.sum(s * de), abs=1e-7 * m.e_pa)
+    np.testing.assert_allclose(cc, cc.transpose(2, 3, 0, 1), atol=1e-9 * m.e_pa)
+    assert np.linalg.eigvalsh(cc.reshape(4, 4)).min() >= -1e-9 * m.e_pa
