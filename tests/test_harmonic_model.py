@@ -46,7 +46,7 @@ def test_high_frequency_isolation_of_the_arm(model):
 
 
 @pytest.mark.xfail(strict=True, reason="the shoulder point lies 18 mm from the shoulder's ground springs, "
-                   "which move with the base and, at havsim2026's calibrated 309 kN/m, carry it along: rss 0.51 "
+                   "which move with the base and, at havsim2026's calibrated 309 kN/m, carry it along: rss 0.502 "
                    "at 200 Hz falling to 0.22 at 500 Hz (docs/harmonic.md)")
 def test_high_frequency_isolation_at_the_shoulder(model):
     *_, reduced = model
@@ -62,7 +62,7 @@ def test_low_frequency_limit_of_the_rss(model):
 
 @pytest.mark.xfail(strict=True, reason="the lowest mode, the elbow swinging sideways (x) about the "
                    "shoulder-hand line, lies at 2.6 Hz with havsim2026 (1.6 Hz with wang2022) and lifts the "
-                   "same-axis x transmissibility at 1 Hz to 1.20 at upper arm and forearm (rss 1.08; "
+                   "same-axis x transmissibility at 1 Hz to 1.21 at upper arm and forearm (rss 1.08; "
                    "docs/harmonic.md)")
 def test_low_frequency_limit_per_axis(model):
     *_, reduced = model
@@ -96,7 +96,7 @@ def test_arm_mode_along_the_upper_arm_where_mass_and_stiffness_put_it(model):
 
 @pytest.mark.xfail(strict=True, reason="only the mode along the upper arm (y) agrees with the one-dof "
                    "estimate: in x and z the arm swings on its joints rather than translating on its supports "
-                   "(estimates 16 and 18 Hz), and the wrist's largest rss peak is a hand mode near 12 Hz "
+                   "(estimates 16 and 17 Hz), and the wrist's largest rss peak is a hand mode near 11 Hz "
                    "(docs/harmonic.md)")
 def test_principal_arm_resonance_where_mass_and_stiffness_put_it(model):
     """The issue's criterion in full: at all four arm points, the principal rss resonance
