@@ -14,8 +14,18 @@ from solver.system import HandArmSystem
 from solver.mesh import build_mesh
 
 
-def _request(force: float) -> SimulationRequest:
-    return SimulationRequest.model_validate({"grip_force_n": force, "mesh": {"resolution": "coarse"}})
+def _request(force: float, resolution: str = "coarse") -> SimulationRequest:
+    return SimulationRequest.model_validate({"grip_force_n": force, "mesh": {"resolution": resolution}})
+
+
+def _peaks_at_table4_forces(resolution: str) -> dict[float, dict[str, float]]:
+    """Peak pressure per finger (kPa) at the grip forces of Table 4."""
+    out = {}
+    for force in (5.0, 10.0, 20.0, 40.0):
+        g = pipeline.run(_request(force, resolution)).result.grip
+        out[force] = {f: g.fingers[f].max_pressure_kpa for f in FINGERS}
+    print(f"peak pressure kPa ({resolution}):", out)
+    return out
 
 
 @pytest.fixture(scope="module")
@@ -80,13 +90,7 @@ def test_result_document_reports_the_grip():
 
 @pytest.fixture(scope="module")
 def table4_sweep() -> dict[float, dict[str, float]]:
-    """Peak pressure per finger (kPa) at the grip forces of Table 4."""
-    out = {}
-    for force in (5.0, 10.0, 20.0, 40.0):
-        g = pipeline.run(_request(force)).result.grip
-        out[force] = {f: g.fingers[f].max_pressure_kpa for f in FINGERS}
-    print("peak pressure kPa:", out)
-    return out
+    return _peaks_at_table4_forces("coarse")
 
 
 @pytest.mark.slow
@@ -104,6 +108,19 @@ def test_peak_pressure_rises_with_grip_force(table4_sweep):
                    "the paper's index/middle ordering needs the calibration of issue 5 (docs/grip.md)")
 def test_peak_pressure_highest_under_index_and_middle(table4_sweep):
     for force, p in table4_sweep.items():
+        assert max(p, key=p.get) in ("index", "middle"), (force, p)
+
+
+@pytest.mark.slow
+def test_default_mesh_peaks_rise_with_force_highest_under_index_and_middle():
+    """Issue 2 on the default mesh, where a finger's contact patch spans tens of faces: every
+    finger's peak pressure rises with the grip force (5, 10, 20, 40 N), and at every force the
+    highest is under the index or the middle finger, as in Table 4."""
+    peaks = _peaks_at_table4_forces("default")
+    for finger in FINGERS:
+        series = [peaks[f][finger] for f in sorted(peaks)]
+        assert all(b > a for a, b in zip(series, series[1:])), (finger, series)
+    for force, p in peaks.items():
         assert max(p, key=p.get) in ("index", "middle"), (force, p)
 
 
