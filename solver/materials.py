@@ -260,28 +260,31 @@ class WrinklingMembrane(LinearElasticMembrane):
         p1 = 0.5 * np.stack([np.stack([1 + cos2, sin2], -1), np.stack([sin2, 1 - cos2], -1)], -2)
         return mean + radius, mean - radius, p1, np.eye(2) - p1
 
-    def _states(self, e1: NDArray, e2: NDArray) -> tuple[NDArray, NDArray]:
-        """Boolean (...) masks: taut, wrinkled (slack is neither)."""
+    def states(self, c: NDArray[np.float64]) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+        """Boolean (...) masks of the surface C (..., 2, 2): taut, wrinkled (slack is neither)."""
+        e1, e2, _, _ = self._principal(c)
+        return self._masks(e1, e2)
+
+    def _masks(self, e1: NDArray, e2: NDArray) -> tuple[NDArray, NDArray]:
         taut = e2 > -self.nu * e1
         return taut, ~taut & (e1 > 0)
 
     def strain_energy_density(self, c: NDArray[np.float64]) -> NDArray[np.float64]:
         e1, e2, _, _ = self._principal(c)
-        taut, wrinkled = self._states(e1, e2)
+        taut, wrinkled = self._masks(e1, e2)
         return np.where(taut, super().strain_energy_density(c), np.where(wrinkled, 0.5 * self.e_pa * e1 ** 2, 0.0))
 
     def pk2(self, c: NDArray[np.float64]) -> NDArray[np.float64]:
-        return self.pk2_and_tangent(c)[0]
+        e1, e2, p1, _ = self._principal(c)
+        taut, wrinkled = self._masks(e1, e2)
+        s_wr = (self.e_pa * np.where(wrinkled, e1, 0.0))[..., None, None] * p1
+        return np.where(taut[..., None, None], super().pk2(c), s_wr)
 
     def pk2_and_tangent(self, c: NDArray[np.float64]
                         ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         e1, e2, p1, p2 = self._principal(c)
-        taut, wrinkled = self._states(e1, e2)
-        s_taut, cc_taut = LinearElasticMembrane.pk2(self, c), self.plane_stress_tensor()
-        s_wr = (self.e_pa * np.where(wrinkled, e1, 0.0))[..., None, None] * p1
+        taut, wrinkled = self._masks(e1, e2)
         ratio = np.where(wrinkled, e1 / np.where(wrinkled, e1 - e2, 1.0), 0.0)
         cc_wr = self.e_pa * (_outer(p1, p1) * _as_fourth_order(wrinkled.astype(float))
                              + _as_fourth_order(ratio) * (_sym_product(p1, p2) + _sym_product(p2, p1)))
-        s = np.where(taut[..., None, None], s_taut, s_wr)
-        cc = np.where(_as_fourth_order(taut), cc_taut, cc_wr)
-        return s, cc
+        return self.pk2(c), np.where(_as_fourth_order(taut), self.plane_stress_tensor(), cc_wr)

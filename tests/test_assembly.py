@@ -510,10 +510,8 @@ def test_wrinkling_skin_tangent_in_mixed_states() -> None:
     rng = np.random.default_rng(11)
     squeeze = np.diag([0.8, 1.15, 0.8])
     u = nodes @ squeeze.T - nodes + 0.002 * rng.standard_normal(nodes.shape)
-    e = 0.5 * (np.einsum("...ki,...kj->...ij", skin.kernel.deformation_gradient(u),
-                         skin.kernel.deformation_gradient(u)) - np.eye(2))
-    e1, e2, _, _ = WRINKLING_SKIN._principal(np.eye(2) + 2 * e)
-    taut, wrinkled = WRINKLING_SKIN._states(e1, e2)
+    f = skin.kernel.deformation_gradient(u)
+    taut, wrinkled = WRINKLING_SKIN.states(np.einsum("...ki,...kj->...ij", f, f))
     assert taut.any() and wrinkled.any() and (~taut & ~wrinkled).any()
     f, k = skin.residual_and_tangent(u)
     assert fd_tangent_error(skin.internal_force, k, u, 3) < 1e-6
