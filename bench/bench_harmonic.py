@@ -5,7 +5,8 @@
 For each resolution: time of the grip step, of the 500-frequency reduced sweep (1 to 500 Hz,
 1 Hz steps), and of direct solves at a sample of frequencies (extrapolated to 500), with the
 largest relative difference of the same-axis transmissibility between reduced and direct at
-the sampled frequencies. Prints a Markdown table for docs/benchmarks.md.
+the sampled frequencies; and one factorise-and-solve (three right-hand sides) of the pencil at
+100 Hz by each candidate factorisation. Prints Markdown tables for docs/benchmarks.md.
 """
 
 from __future__ import annotations
@@ -18,6 +19,30 @@ from pathlib import Path
 import numpy as np
 
 SAMPLE = np.arange(1.0, 501.0, 50.0)
+SOLVER_HZ = 100.0
+
+
+def _solvers(K, C, M, F) -> dict[str, float]:
+    """Seconds of one factorise-and-solve of K + i w C - w^2 M at SOLVER_HZ: PARDISO's real LU of
+    the real equivalent form [[Re, -Im], [Im, Re]] (twice the unknowns), its complex LU, and its
+    complex-symmetric LDL^T of the upper triangle (``solver.linalg.factorize``)."""
+    import scipy.sparse as sp
+
+    from solver.linalg import factorize
+
+    w = 2 * np.pi * SOLVER_HZ
+    A = sp.csr_matrix(K + 1j * w * C - w * w * M)
+    b = np.asarray(F, dtype=complex)
+    real_form = sp.bmat([[A.real, -A.imag], [A.imag, A.real]], format="csr")
+    cases = {"real equivalent LU": lambda: factorize(real_form).solve(np.vstack([b.real, b.imag])),
+             "complex LU": lambda: factorize(A).solve(b),
+             "complex symmetric LDL^T": lambda: factorize(sp.triu(A, format="csr"), symmetric=True).solve(b)}
+    seconds = {}
+    for name, run in cases.items():
+        t0 = time.perf_counter()
+        run()
+        seconds[name] = time.perf_counter() - t0
+    return seconds
 
 
 def _one(resolution: str) -> dict:
@@ -50,7 +75,7 @@ def _one(resolution: str) -> dict:
     err = float(np.max(np.abs(T_red - T_dir) / np.maximum(T_dir, 1e-3 * T_dir.max())))
     return {"resolution": resolution, "dofs": system.n_dof, "grip_s": t_grip, "linearise_s": t_lin,
             "reduced_s": t_red, "basis": red.basis_size, "direct_500_s": t_dir, "max_rel_diff": err,
-            "fell_back": red.fell_back_to_direct}
+            "fell_back": red.fell_back_to_direct, "solvers_s": _solvers(lin.K, lin.C, lin.M, lin.F)}
 
 
 def main(argv: list[str]) -> None:
@@ -67,6 +92,12 @@ def main(argv: list[str]) -> None:
     for r in rows:
         print(f"| {r['resolution']} | {r['dofs']} | {r['grip_s']:.0f} | {r['linearise_s']:.1f} | "
               f"{r['reduced_s']:.0f} ({r['basis']}) | {r['direct_500_s']:.0f} | {r['max_rel_diff']:.2e} |")
+    names = list(rows[0]["solvers_s"])
+    print(f"\nOne factorise-and-solve of the pencil at {SOLVER_HZ:.0f} Hz, seconds:\n")
+    print("| resolution | " + " | ".join(names) + " |")
+    print("|---|" + "---|" * len(names))
+    for r in rows:
+        print(f"| {r['resolution']} | " + " | ".join(f"{r['solvers_s'][n]:.2f}" for n in names) + " |")
 
 
 if __name__ == "__main__":

@@ -12,7 +12,8 @@ transmissibility of Eq. (3) is the complex transfer ``H = u / U_h`` read at the 
 
 Two paths (docs/harmonic.md):
 
-* ``direct``: one sparse LU (SuperLU) of the complex matrix per frequency; the reference.
+* ``direct``: one sparse factorisation of the complex matrix per frequency (PARDISO's
+  complex-symmetric LDL^T, one analysis of the pattern for all frequencies); the reference.
 * ``reduced``: a multi-point second-order Krylov (moment-matching) basis. At each expansion
   frequency ``w_j`` a block Arnoldi process on the linearisation of the quadratic pencil
   about ``s_j = i w_j`` spans the moments of ``u(s)``, started from the load block; the real
@@ -21,8 +22,7 @@ Two paths (docs/harmonic.md):
   solved at every frequency through one QZ decomposition of its linearisation. Expansion
   points are added greedily where a residual indicator is largest, then the basis is checked
   against direct solves (band ends, the reduced response's peak, the indicator's largest
-  maxima, at least ``MIN_CHECKS``); a failed check becomes a new expansion point (its
-  factorisation reused), and after ``MAX_ENRICHMENTS`` rounds the sweep falls back to direct
+  maxima, at least ``MIN_CHECKS``); a failed check becomes a new expansion point, and after ``MAX_ENRICHMENTS`` rounds the sweep falls back to direct
   solves at every frequency.
 
 Error measure: the largest over check frequencies f and outputs p of
@@ -42,12 +42,12 @@ import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
 
 from solver.errors import AccuracyError, InvalidModelError, SolverError
-from solver.linalg import Factor, factorize
+from solver.linalg import Factor, Refactorizer
 
 STAGE = "harmonic"
 INITIAL_EXPANSION_POINTS = 4
 """Expansion frequencies of the first reduced basis, spread over the band."""
-MOMENTS_PER_POINT = 6
+MOMENTS_PER_POINT = 4
 """Block Arnoldi steps (matched moments) per expansion frequency."""
 POINTS_PER_ROUND = 2
 """Greedy expansion points added per round (the largest indicator maxima), one QZ per round."""
@@ -91,8 +91,9 @@ class SweepResult:
 class _Pencil:
     """The quadratic pencil K + s C + s^2 M with the load F + s D, on one sparse pattern.
 
-    K, C and M are stored as value arrays aligned to the union of their patterns (CSC), so
-    forming the matrix at a frequency is one vectorised sum and no sparse addition.
+    K, C and M are stored as value arrays aligned to the union of their patterns and the
+    diagonal (CSC), so forming the matrix at a frequency is one vectorised sum and no sparse
+    addition. When all three are symmetric only the upper triangle is formed and factorised.
     """
 
     def __init__(self, K: sp.spmatrix, C: sp.spmatrix, M: sp.spmatrix,
@@ -102,9 +103,10 @@ class _Pencil:
         for X in mats:
             X.sum_duplicates()
             X.sort_indices()
-        pattern = sp.csc_matrix((np.ones(sum(X.nnz for X in mats)),
-                                 (np.concatenate([X.tocoo().row for X in mats]),
-                                  np.concatenate([X.tocoo().col for X in mats]))), shape=(n, n))
+        diagonal = np.arange(n)
+        pattern = sp.csc_matrix((np.ones(sum(X.nnz for X in mats) + n),
+                                 (np.concatenate([X.tocoo().row for X in mats] + [diagonal]),
+                                  np.concatenate([X.tocoo().col for X in mats] + [diagonal]))), shape=(n, n))
         pattern.sum_duplicates()
         pattern.sort_indices()
         key = _column_major_keys(pattern)
@@ -112,29 +114,58 @@ class _Pencil:
         self.values = np.zeros((3, pattern.nnz))
         for i, X in enumerate(mats):
             self.values[i, np.searchsorted(key, _column_major_keys(X))] = X.data
-        self.K, self.C, self.M = mats
+        self.K, self.C, self.M = (X.tocsr() for X in mats)
         self.F, self.D = F, D
+        self.products = np.zeros((3, n, 0))
+        self.symmetric = all(_is_symmetric(X) for X in mats)
+        self.factorizer = Refactorizer(symmetric=self.symmetric)
+        self.shape = (n, n)
+        self.values_csr = self.indices_csr = self.indptr_csr = None
+        if self.symmetric:
+            columns = np.repeat(np.arange(n), np.diff(self.indptr))
+            lower = self.indices >= columns
+            self.values_csr, self.indices_csr = self.values[:, lower], self.indices[lower]
+            self.indptr_csr = np.concatenate([[0], np.cumsum(np.bincount(columns[lower], minlength=n))])
 
-    def matrix(self, w: float) -> sp.csc_matrix:
-        """K + i w C - w^2 M, complex CSC (n, n)."""
-        data = self.values[0] + 1j * w * self.values[1] - w * w * self.values[2]
-        return sp.csc_matrix((data, self.indices, self.indptr), shape=(self.n, self.n))
+    def matrix(self, w: float) -> sp.csr_matrix | sp.csc_matrix:
+        """K + i w C - w^2 M (n, n) complex: whole (CSC) if the pencil is not symmetric, else its
+        upper triangle (CSR), which is the lower one of the CSC pattern read by rows."""
+        if not self.symmetric:
+            data = self.values[0] + 1j * w * self.values[1] - w * w * self.values[2]
+            return sp.csc_matrix((data, self.indices, self.indptr), shape=self.shape)
+        data = self.values_csr[0] + 1j * w * self.values_csr[1] - w * w * self.values_csr[2]
+        return sp.csr_matrix((data, self.indices_csr, self.indptr_csr), shape=self.shape)
+
+    def times(self, V: NDArray[np.float64]) -> NDArray[np.float64]:
+        """[K V, C V, M V] (3, n, r) for a basis V (n, r) that only ever grows by columns:
+        each column is multiplied once."""
+        new = V[:, self.products.shape[2]:]
+        if new.shape[1]:
+            self.products = np.concatenate([self.products, np.stack([X @ new for X in (self.K, self.C, self.M)])],
+                                           axis=2)
+        return self.products[:, :, :V.shape[1]]
 
     def load(self, w: float) -> NDArray[np.complex128]:
         """F + i w D, (n, 3)."""
         return self.F + 1j * w * self.D
 
     def factor(self, w: float) -> Factor:
-        """Sparse LU of the pencil at w (``solver.linalg``: PARDISO on the real equivalent form,
-        measured 6 s against minutes for SuperLU on the coarse hand-arm pencil); AccuracyError if
-        it is singular (an undamped resonance)."""
+        """Sparse factorisation of the pencil at w, valid until the next one (``solver.linalg``:
+        PARDISO's complex-symmetric LDL^T when K, C and M are symmetric, else its complex LU,
+        with one analysis of the pattern for all frequencies); AccuracyError if it is singular
+        (an undamped resonance)."""
         try:
-            lu = factorize(self.matrix(w))
+            lu = self.factorizer.factorize(self.matrix(w))
         except (RuntimeError, SolverError) as exc:
             raise AccuracyError(f"the dynamic stiffness K + i w C - w^2 M is singular at "
                                 f"{w / (2 * np.pi):.6g} Hz ({exc}); an undamped mode sits exactly "
                                 f"at this frequency", stage=STAGE, frequency_hz=w / (2 * np.pi)) from None
         return lu
+
+
+def _is_symmetric(X: sp.csc_matrix) -> bool:
+    """X = X^T to round-off (1e-12 of its largest entry)."""
+    return X.nnz == 0 or abs(X - X.T).max() <= 1e-12 * abs(X).max()
 
 
 def _column_major_keys(X: sp.csc_matrix) -> NDArray[np.int64]:
@@ -237,10 +268,9 @@ def _as_transfer(y: NDArray[np.complex128]) -> NDArray[np.complex128]:
     return y.reshape(*y.shape[:-2], y.shape[-2] // 3, 3, 3)
 
 
-def _direct_at(pencil: _Pencil, out: sp.csr_matrix, w: float) -> tuple[Factor, NDArray[np.complex128]]:
-    """Factorisation at w and the exact transfer there, (n_out, 3, 3)."""
-    lu = pencil.factor(w)
-    return lu, _as_transfer(out @ _solve(lu, pencil.load(w), w))
+def _direct_at(pencil: _Pencil, out: sp.csr_matrix, w: float) -> NDArray[np.complex128]:
+    """The exact transfer at w, (n_out, 3, 3)."""
+    return _as_transfer(out @ _solve(pencil.factor(w), pencil.load(w), w))
 
 
 def _direct(pencil: _Pencil, out: sp.csr_matrix, freqs: NDArray[np.float64], tracker: _Tracker,
@@ -251,13 +281,15 @@ def _direct(pencil: _Pencil, out: sp.csr_matrix, freqs: NDArray[np.float64], tra
         if known is not None and f in known:
             transfer[i] = known[f]
             continue
-        transfer[i] = _direct_at(pencil, out, 2 * np.pi * f)[1]
+        transfer[i] = _direct_at(pencil, out, 2 * np.pi * f)
         tracker.step()
     return transfer
 
 
-def _arnoldi_moments(pencil: _Pencil, lu: Factor, w0: float, steps: int) -> NDArray[np.complex128]:
-    """Spanning set of the second-order Krylov space at s0 = i w0, (n, m) complex.
+def _arnoldi_moments(pencil: _Pencil, lu: Factor, w0: float, u0: NDArray[np.complex128],
+                     steps: int) -> NDArray[np.complex128]:
+    """Spanning set of the second-order Krylov space at s0 = i w0, (n, m) complex, from the
+    factor ``lu`` of A0 and u0 = A0^-1 [F, D] (n, 6).
 
     About s0 the pencil is A0 + sigma A1 + sigma^2 A2 (A0 = K + s0 C + s0^2 M, A1 = C + 2 s0 M,
     A2 = M) and the load b0 + sigma b1 (b0 = F + s0 D, b1 = D), so the moments of u obey
@@ -268,9 +300,7 @@ def _arnoldi_moments(pencil: _Pencil, lu: Factor, w0: float, steps: int) -> NDAr
     top halves span u_0 .. u_{steps-1}.
     """
     n, s0 = pencil.n, 1j * w0
-    start = np.hstack([pencil.F, pencil.D])
-    start = start[:, np.linalg.norm(start, axis=0) > 0]
-    block = _orthonormal_new(np.vstack([_solve(lu, start, w0), np.zeros((n, start.shape[1]))]), None)
+    block = _orthonormal_new(np.vstack([u0, np.zeros_like(u0)]), None)
     blocks = [block]
     for _ in range(steps - 1):
         x, y = block[:n], block[n:]
@@ -324,7 +354,7 @@ class _ReducedModel:
 
     @classmethod
     def project(cls, pencil: _Pencil, out: sp.csr_matrix, V: NDArray[np.float64]) -> "_ReducedModel":
-        KV, CV, MV = pencil.K @ V, pencil.C @ V, pencil.M @ V
+        KV, CV, MV = pencil.times(V)
         W = np.hstack([pencil.F, pencil.D, KV, CV, MV])
         Kr, Cr, Mr, r = V.T @ KV, V.T @ CV, V.T @ MV, V.shape[1]
         k_norm = max(np.linalg.norm(Kr), np.finfo(float).tiny)
@@ -410,14 +440,15 @@ def _check_candidates(grid: NDArray[np.float64], H_red: NDArray[np.complex128], 
     return chosen
 
 
-def _expand(pencil: _Pencil, out: sp.csr_matrix, basis: NDArray[np.float64], f: float,
-            lu: Factor | None) -> tuple[NDArray[np.float64], NDArray[np.complex128]]:
+def _expand(pencil: _Pencil, out: sp.csr_matrix, basis: NDArray[np.float64],
+            f: float) -> tuple[NDArray[np.float64], NDArray[np.complex128]]:
     """The basis grown by the real and imaginary parts of the Krylov space at f, and the
     exact transfer at f (n_out, 3, 3) that the same factorisation gives for free."""
     w = 2 * np.pi * f
-    lu = lu if lu is not None else pencil.factor(w)
-    exact = _as_transfer(out @ _solve(lu, pencil.load(w), w))
-    moments = _arnoldi_moments(pencil, lu, w, MOMENTS_PER_POINT)
+    lu = pencil.factor(w)
+    u0 = _solve(lu, np.hstack([pencil.F, pencil.D]), w)
+    exact = _as_transfer(out @ (u0[:, :3] + 1j * w * u0[:, 3:]))
+    moments = _arnoldi_moments(pencil, lu, w, u0, MOMENTS_PER_POINT)
     return np.hstack([basis, _orthonormal_new(np.hstack([moments.real, moments.imag]), basis)]), exact
 
 
@@ -437,7 +468,7 @@ def _reduced(pencil: _Pencil, out: sp.csr_matrix, freqs: NDArray[np.float64], to
     basis = np.zeros((pencil.n, 0))
     exact: dict[float, NDArray[np.complex128]] = {}
     for f in initial_expansion_hz(grid):
-        basis, exact[float(f)] = _expand(pencil, out, basis, float(f), None)
+        basis, exact[float(f)] = _expand(pencil, out, basis, float(f))
         tracker.step()
     rho, first_check = 1.0, True
     for _ in range(MAX_ENRICHMENTS + 1):
@@ -449,15 +480,14 @@ def _reduced(pencil: _Pencil, out: sp.csr_matrix, freqs: NDArray[np.float64], to
         if greedy:
             for f in greedy[:POINTS_PER_ROUND]:
                 i = int(np.searchsorted(grid, f))
-                basis, exact[f] = _expand(pencil, out, basis, f, None)
+                basis, exact[f] = _expand(pencil, out, basis, f)
                 rho = max(rho, float(_relative_error(H_grid[i][None], exact[f][None])[0]) / eta[i])
                 tracker.step()
             continue
         new = _check_candidates(grid, H_grid, eta, set(exact), MIN_CHECKS if first_check else 2, first_check)
         first_check = False
-        factors: dict[float, Factor] = {}
         for f in new:
-            factors[f], exact[f] = _direct_at(pencil, out, 2 * np.pi * f)
+            exact[f] = _direct_at(pencil, out, 2 * np.pi * f)
             j = int(np.searchsorted(grid, f))
             if eta[j] > 0:
                 rho = max(rho, float(_relative_error(H_grid[j][None], exact[f][None])[0]) / eta[j])
@@ -473,8 +503,7 @@ def _reduced(pencil: _Pencil, out: sp.csr_matrix, freqs: NDArray[np.float64], to
         if basis.shape[1] + _block_size(pencil) > pencil.n // 2:
             break
         f_worst = checks[int(np.argmax(errors))]
-        basis, exact[f_worst] = _expand(pencil, out, basis, f_worst, factors.pop(f_worst, None))
-        factors.clear()
+        basis, exact[f_worst] = _expand(pencil, out, basis, f_worst)
     else:
         checks = sorted(exact)
         reduced = _ReducedModel.project(pencil, out, basis)

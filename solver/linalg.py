@@ -2,8 +2,10 @@
 
 On the coarse grip tangent (18k dofs, 1.2M non-zeros) PARDISO (MKL, through pypardiso)
 factorises about three times faster than SuperLU with its best ordering, and CHOLMOD does not
-apply because frictional tangents are not symmetric. Complex systems (the harmonic step) are
-solved through their real equivalent form [[Re, -Im], [Im, Re]] by the same PARDISO.
+apply because frictional tangents are not symmetric. Complex systems (the harmonic step) go to
+the same PARDISO in complex arithmetic: its complex-symmetric LDL^T where the caller declares
+the matrix symmetric (the harmonic pencil, K, C and M symmetric), five times cheaper on the
+default hand-arm pencil than the real equivalent form [[Re, -Im], [Im, Re]] it replaced.
 MKL's thread count follows ``MKL_NUM_THREADS``. Small systems (tests, lumped models) go to
 SuperLU, where PARDISO's fixed set-up cost would dominate.
 
@@ -31,16 +33,22 @@ class Factor(Protocol):
     def solve(self, b: NDArray) -> NDArray: ...
 
 
-def _pardiso_solver() -> PyPardisoSolver:
-    """A new PARDISO handle (matrix type 11: real, non-symmetric).
+def _pardiso_solver(mtype: int = 11) -> PyPardisoSolver:
+    """A new PARDISO handle for matrix type ``mtype`` (``MATRIX_TYPES``).
 
     pypardiso looks for MKL's runtime library by a recursive glob over ``sys.prefix`` in every
     constructor unless ``PYPARDISO_MKL_RT`` names it (measured 0.2 to 0.4 s per handle); the
     path found by the first handle is handed on to the later ones.
     """
-    solver = PyPardisoSolver(mtype=11)
+    solver = PyPardisoSolver(mtype=mtype)
     os.environ.setdefault("PYPARDISO_MKL_RT", solver.libmkl._name)
     return solver
+
+
+MATRIX_TYPES = {(False, False): 11, (False, True): 13, (True, False): -2, (True, True): 6}
+"""PARDISO's matrix type by (symmetric, complex): 11 and 13 are LU with partial pivoting and
+weighted matching; -2 and 6 are LDL^T with Bunch-Kaufman pivoting of the upper triangle
+(real symmetric indefinite; complex symmetric, not Hermitian)."""
 
 
 def _checked(x: NDArray) -> NDArray:
@@ -51,15 +59,38 @@ def _checked(x: NDArray) -> NDArray:
 
 def _pardiso_factorize(solver: PyPardisoSolver, A: sp.csr_matrix, phase: int) -> int:
     """Run PARDISO ``phase`` (12: analysis and factorisation, 22: factorisation only) on the
-    sorted float64 CSR matrix A; returns the number of perturbed pivots (iparm(14))."""
-    solver._check_A(A)
+    sorted CSR matrix A (float64 or complex128, of the handle's matrix type); returns the
+    number of perturbed pivots (iparm(14))."""
+    if not np.all(np.diff(A.indptr)):
+        raise ConvergenceError("singular matrix: it has an empty row", stage="linear-solve")
+    solver.set_iparm(12, 0)
     solver.factorized_A = A
     solver.set_phase(phase)
     try:
-        solver._call_pardiso(A, np.zeros((A.shape[0], 1)))
+        solver._call_pardiso(A, np.zeros((A.shape[0], 1), dtype=A.dtype))
     except ValueError as exc:
         raise ConvergenceError(f"singular matrix: {exc}", stage="linear-solve") from None
     return int(solver.get_iparm(14))
+
+
+def _no_refinement(solver: PyPardisoSolver) -> None:
+    """Keep PARDISO's defaults (filled in by the first call) but iterative refinement off
+    (iparm(8) = 0: only after perturbed pivots, which are rejected here). The direct solve alone
+    is accurate enough: relative residual 1e-8 on the coarse grip tangent against 2e-9 with two
+    refinement steps, 1e-13 on the default harmonic pencil, and the two steps take two thirds
+    of a solve."""
+    solver.set_iparm(1, 1)
+    solver.set_iparm(8, 0)
+
+
+def _pardiso_solve(solver: PyPardisoSolver, A: sp.csr_matrix, b: NDArray) -> NDArray:
+    """Solve with the factor ``solver`` holds of A (phase 33); b (n,) or (n, k), real or complex."""
+    b = np.asarray(b)
+    if np.iscomplexobj(b) and not np.iscomplexobj(A.data):
+        return _pardiso_solve(solver, A, b.real) + 1j * _pardiso_solve(solver, A, b.imag)
+    solver.factorized_A = A
+    solver.set_phase(33)
+    return _checked(solver._call_pardiso(A, np.asfortranarray(b, dtype=A.dtype)))
 
 
 def _singular(perturbed: int) -> ConvergenceError:
@@ -68,27 +99,41 @@ def _singular(perturbed: int) -> ConvergenceError:
 
 
 def _sorted_csr(A: sp.spmatrix) -> sp.csr_matrix:
-    A = sp.csr_matrix(A, dtype=np.float64)
+    """A as CSR with sorted indices, complex128 if complex else float64."""
+    dtype = np.complex128 if np.iscomplexobj(A.data if sp.issparse(A) else A) else np.float64
+    A = sp.csr_matrix(A, dtype=dtype)
     A.sort_indices()
     return A
 
 
-class _Pardiso:
-    """A real sparse LU factorisation held by PARDISO (matrix type 11: real, non-symmetric)."""
+def _require_upper(A: sp.csr_matrix) -> None:
+    if np.any(A.indices < np.repeat(np.arange(A.shape[0]), np.diff(A.indptr))):
+        raise ValueError("a matrix declared symmetric is passed as its upper triangle only")
 
-    def __init__(self, A: sp.csr_matrix) -> None:
-        self.A = _sorted_csr(A)
-        self.solver = _pardiso_solver()
-        perturbed = _pardiso_factorize(self.solver, self.A, 12)
+
+def _full(upper: sp.csr_matrix) -> sp.csr_matrix:
+    """The symmetric matrix whose upper triangle (diagonal included) is ``upper``."""
+    return (upper + sp.triu(upper, 1).T).tocsr()
+
+
+class _Pardiso:
+    """A sparse factorisation held by PARDISO; ``A`` is the whole matrix for a non-symmetric
+    matrix type and the upper triangle for a symmetric one (``MATRIX_TYPES``)."""
+
+    def __init__(self, A: sp.csr_matrix, symmetric: bool) -> None:
+        self.A = A
+        self.solver = _pardiso_solver(MATRIX_TYPES[symmetric, np.iscomplexobj(A.data)])
+        perturbed = _pardiso_factorize(self.solver, A, 12)
         if perturbed:
             raise _singular(perturbed)
+        _no_refinement(self.solver)
 
     def __del__(self) -> None:
         if hasattr(self, "solver"):
             self.solver.free_memory(everything=True)
 
     def solve(self, b: NDArray) -> NDArray:
-        return _checked(self.solver.solve(self.A, np.asarray(b, dtype=np.float64)))
+        return _pardiso_solve(self.solver, self.A, b)
 
 
 class _SuperLU:
@@ -104,29 +149,31 @@ class _SuperLU:
         return _checked(self.lu.solve(np.asarray(b, dtype=self.lu.L.dtype) if np.isrealobj(b) else np.asarray(b)))
 
 
-class _ComplexPardiso:
-    """A complex system A x = b solved as the real system [[Re, -Im], [Im, Re]] [xr; xi] = [br; bi]."""
-
-    def __init__(self, A: sp.spmatrix) -> None:
-        A = sp.csr_matrix(A)
-        self.n = A.shape[0]
-        self.real = _Pardiso(sp.bmat([[A.real, -A.imag], [A.imag, A.real]], format="csr"))
-
-    def solve(self, b: NDArray) -> NDArray:
-        b = np.asarray(b, dtype=complex)
-        x = self.real.solve(np.concatenate([b.real, b.imag], axis=0))
-        return x[: self.n] + 1j * x[self.n:]
-
-
 SMALL = 2000
 """Below this many unknowns SuperLU is used."""
 
 
-def factorize(A: sp.spmatrix) -> Factor:
-    """Factorise a square sparse matrix (real or complex); ``.solve(b)`` takes (n,) or (n, k)."""
+def factorize(A: sp.spmatrix, symmetric: bool = False) -> Factor:
+    """Factorise a square sparse matrix (real or complex); ``.solve(b)`` takes (n,) or (n, k).
+
+    ``symmetric=True`` declares A symmetric (A = A^T; complex symmetric, not Hermitian, for the
+    harmonic pencil) and passes only its upper triangle, diagonal stored even where zero, as
+    PARDISO's symmetric types read it. The LDL^T factorisation then costs a fifth of the
+    complex LU on the default hand-arm pencil (docs/benchmarks.md). Should its Bunch-Kaufman
+    pivoting perturb pivots, the whole matrix is factorised by LU instead, and only if that
+    perturbs pivots too is the matrix reported singular.
+    """
+    A = _sorted_csr(A)
+    if symmetric:
+        _require_upper(A)
     if A.shape[0] < SMALL:
-        return _SuperLU(A)
-    return _ComplexPardiso(A) if np.iscomplexobj(A.data if sp.issparse(A) else A) else _Pardiso(A)
+        return _SuperLU(_full(A) if symmetric else A)
+    if symmetric:
+        try:
+            return _Pardiso(A, symmetric=True)
+        except ConvergenceError:
+            A = _sorted_csr(_full(A))
+    return _Pardiso(A, symmetric=False)
 
 
 def _pattern_keys(A: sp.csr_matrix) -> NDArray[np.int64]:
@@ -144,14 +191,13 @@ class _RefactorizedPardiso:
     def solve(self, b: NDArray) -> NDArray:
         if self.generation != self.owner.generation:
             raise RuntimeError("this factor was replaced by a later Refactorizer.factorize")
-        solver = self.owner.solver
-        solver.factorized_A = self.A
-        solver.set_phase(33)
-        return _checked(solver._call_pardiso(self.A, np.asfortranarray(b, dtype=np.float64)))
+        return _pardiso_solve(self.owner.solver, self.A, b)
 
 
 class Refactorizer:
-    """Factorises a sequence of real square matrices (Newton tangents), reusing PARDISO's analysis.
+    """Factorises a sequence of square matrices of one kind and pattern, reusing PARDISO's
+    analysis: real Newton tangents, or (``symmetric=True``) the complex harmonic pencil at one
+    frequency after another, passed as upper triangles as ``factorize`` takes them.
 
     The first matrix is analysed and factorised (phase 12). A later matrix whose pattern lies
     inside the analysed one (equal, the common case, or with entries missing, which are then
@@ -159,12 +205,15 @@ class Refactorizer:
     matching and scaling of the analysis; a matrix with new entries is analysed again on the
     union of both patterns. If the numerical factorisation with the old analysis perturbs
     pivots (iparm(14) > 0; the weighted matching and scaling of the analysis depend on the
-    values it saw), the matrix is analysed afresh, and only if that perturbs pivots too it is
-    reported singular (ConvergenceError), as ``factorize`` does. Below ``SMALL`` unknowns every
-    matrix goes to SuperLU. Only the factor of the latest ``factorize`` can be used.
+    values it saw), the matrix is analysed afresh; if that perturbs pivots too, a symmetric
+    matrix is factorised whole by LU (``factorize``'s fall-back) and any other is reported
+    singular (ConvergenceError). Below ``SMALL`` unknowns every matrix goes to SuperLU. Only
+    the factor of the latest ``factorize`` can be used; all matrices must be real, or all
+    complex.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, symmetric: bool = False) -> None:
+        self.symmetric = symmetric
         self.solver: PyPardisoSolver | None = None
         self.indptr: NDArray[np.int32] | None = None
         self.indices: NDArray[np.int32] | None = None
@@ -178,12 +227,17 @@ class Refactorizer:
             self.solver.free_memory(everything=True)
 
     def factorize(self, A: sp.spmatrix) -> Factor:
-        """Factor of the square real sparse matrix ``A``; ``.solve(b)`` takes (n,) or (n, k)."""
+        """Factor of the square sparse matrix ``A``; ``.solve(b)`` takes (n,) or (n, k)."""
         self.generation += 1
         self.factorizations += 1
-        if A.shape[0] < SMALL:
-            return _SuperLU(A)
         A = _sorted_csr(A)
+        if self.symmetric:
+            _require_upper(A)
+        if A.shape[0] < SMALL:
+            return _SuperLU(_full(A) if self.symmetric else A)
+        mtype = MATRIX_TYPES[self.symmetric, np.iscomplexobj(A.data)]
+        if self.solver is not None and self.solver.mtype != mtype:
+            raise ValueError("a Refactorizer factorises matrices of one kind: all real or all complex")
         embedded = self._embed(A)
         if embedded is not None and _pardiso_factorize(self.solver, embedded, 22) == 0:
             return _RefactorizedPardiso(self, embedded, self.generation)
@@ -191,21 +245,15 @@ class Refactorizer:
             self._take_union(A)
             embedded = self._embed(A)
         if self.solver is None:
-            self.solver = _pardiso_solver()
+            self.solver = _pardiso_solver(mtype)
         self.analyses += 1
         perturbed = _pardiso_factorize(self.solver, embedded, 12)
+        if perturbed and self.symmetric:
+            return _Pardiso(_sorted_csr(_full(A)), symmetric=False)
         if perturbed:
             raise _singular(perturbed)
-        self._no_refinement()
+        _no_refinement(self.solver)
         return _RefactorizedPardiso(self, embedded, self.generation)
-
-    def _no_refinement(self) -> None:
-        """Keep PARDISO's defaults (filled in by the first call) but iterative refinement off
-        (iparm(8) = 0: only after perturbed pivots, which are rejected here). A Newton iteration
-        needs no more than the direct solve's accuracy (relative residual 1e-8 on the coarse grip
-        tangent against 2e-9 with two refinement steps, which take two thirds of a solve)."""
-        self.solver.set_iparm(1, 1)
-        self.solver.set_iparm(8, 0)
 
     def _embed(self, A: sp.csr_matrix) -> sp.csr_matrix | None:
         """A on the analysed pattern, or None if A has entries outside it (or none was analysed)."""
@@ -217,7 +265,7 @@ class Refactorizer:
         pos = np.minimum(np.searchsorted(self.keys, keys), len(self.keys) - 1)
         if not np.array_equal(self.keys[pos], keys):
             return None
-        data = np.zeros(len(self.keys))
+        data = np.zeros(len(self.keys), dtype=A.dtype)
         data[pos] = A.data
         return sp.csr_matrix((data, self.indices, self.indptr), shape=A.shape)
 

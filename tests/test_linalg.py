@@ -27,13 +27,36 @@ def test_complex_solve(n):
     np.testing.assert_allclose(factorize(A).solve(A @ x), x, rtol=1e-8, atol=1e-10)
 
 
+@pytest.mark.parametrize("n", [150, SMALL + 150])
+def test_complex_symmetric_solve_from_the_upper_triangle(n):
+    """A complex symmetric (not Hermitian), indefinite matrix like the harmonic pencil
+    K + i w C - w^2 M past its first resonances, given by its upper triangle."""
+    rng = np.random.default_rng(4)
+    R = sp.random(n, n, density=0.004, random_state=5)
+    A = (_laplacian(n) + 0.1 * (R + R.T) + 1j * 0.05 * sp.eye(n) - 1.5 * sp.eye(n)).tocsr()
+    x = rng.standard_normal((n, 3)) + 1j * rng.standard_normal((n, 3))
+    lu = factorize(sp.triu(A, format="csr"), symmetric=True)
+    np.testing.assert_allclose(lu.solve(A @ x), x, rtol=1e-8, atol=1e-10)
+    b = rng.standard_normal(n)
+    np.testing.assert_allclose(A @ lu.solve(b), b, rtol=1e-8, atol=1e-10)
+
+
+def test_matrix_declared_symmetric_must_be_its_upper_triangle():
+    A = (_laplacian(SMALL + 5) * (1 + 1j)).tocsr()
+    with pytest.raises(ValueError, match="upper triangle"):
+        factorize(A, symmetric=True)
+
+
 @pytest.mark.parametrize("n", [3, SMALL + 1])
-def test_singular_matrix_is_an_error_not_a_number(n):
-    """A duplicated row: both back ends (SuperLU below SMALL unknowns, PARDISO above) refuse it."""
-    A = sp.eye(n, format="lil") * 2.0
+@pytest.mark.parametrize("symmetric", [False, True])
+def test_singular_matrix_is_an_error_not_a_number(n, symmetric):
+    """A duplicated row: both back ends (SuperLU below SMALL unknowns, PARDISO above) refuse it,
+    PARDISO's symmetric LDL^T and the LU it then falls back to alike."""
+    A = sp.eye(n, format="lil", dtype=complex if symmetric else float) * 2.0
     A[0, 1] = A[1, 0] = A[1, 1] = A[0, 0] = 1.0
+    A = sp.triu(A, format="csr") if symmetric else A.tocsr()
     with pytest.raises(ConvergenceError, match="singular"):
-        factorize(A.tocsr()).solve(np.ones(n))
+        factorize(A, symmetric=symmetric).solve(np.ones(n))
 
 
 def _perturbed(A: sp.csr_matrix, rng: np.random.Generator) -> sp.csr_matrix:
