@@ -220,6 +220,24 @@ def test_reduced_matches_direct_on_larger_lattice():
     _assert_reduced_matches_direct((5, 5, 40), 10, 0.25)
 
 
+@pytest.mark.parametrize("skew", [0.0, 0.05])
+def test_direct_solve_above_superlu_size_matches_a_reference_lu(skew):
+    """2160 dofs, above solver.linalg.SMALL: the symmetric pencil goes to PARDISO's
+    complex-symmetric LDL^T of its upper triangle, one with a skew part in K (a follower load's
+    stiffness) to its complex LU; both against SuperLU on the whole matrix."""
+    from scipy.sparse.linalg import spsolve
+
+    K, C, M, F, D, out = lattice_system((3, 3, 80), seed=4)
+    R = sp.random(K.shape[0], K.shape[0], density=2e-4, random_state=6) * abs(K).max()
+    K = (K + skew * (R - R.T)).tocsr()
+    f = np.array([3.0, 120.0, 480.0])
+    H = _direct_reference(K, C, M, F, D, out, f)
+    for i, w in enumerate(2 * np.pi * f):
+        u = spsolve((K + 1j * w * C - w * w * M).tocsc(), F + 1j * w * D)
+        ref = (out @ u).reshape(-1, 3, 3)
+        assert np.max(np.abs(H[i] - ref)) <= 1e-8 * np.abs(ref).max()
+
+
 def test_fall_back_to_direct_when_tolerance_unreachable():
     K, C, M, F, D, out = lattice_system((2, 2, 5), seed=2)
     f = np.linspace(1.0, 500.0, 25)
