@@ -158,8 +158,8 @@ def factorize(A: sp.spmatrix, symmetric: bool = False) -> Factor:
 
     ``symmetric=True`` declares A symmetric (A = A^T; complex symmetric, not Hermitian, for the
     harmonic pencil) and passes only its upper triangle, diagonal stored even where zero, as
-    PARDISO's symmetric types read it. The LDL^T factorisation then costs a fifth of the
-    complex LU on the default hand-arm pencil (docs/benchmarks.md). Should its Bunch-Kaufman
+    PARDISO's symmetric types read it. The LDL^T factorisation then costs half the complex LU
+    and a fifth of the real equivalent form on the default hand-arm pencil (docs/benchmarks.md). Should its Bunch-Kaufman
     pivoting perturb pivots, the whole matrix is factorised by LU instead, and only if that
     perturbs pivots too is the matrix reported singular.
     """

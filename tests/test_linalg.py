@@ -115,3 +115,23 @@ def test_refactorizer_singular_matrix_is_an_error_not_a_number():
     A[0, 1] = A[1, 0] = A[1, 1] = A[0, 0] = 1.0
     with pytest.raises(ConvergenceError, match="singular"):
         ref.factorize(A.tocsr()).solve(np.ones(n))
+
+
+def test_symmetric_refactorizer_reuses_one_analysis_over_a_frequency_sweep():
+    """The harmonic pencil's use: K + i w C - w^2 M at one frequency after another, upper
+    triangles of one pattern; one analysis, every solve exact, complex right-hand sides."""
+    from solver.linalg import Refactorizer
+
+    rng = np.random.default_rng(8)
+    n = SMALL + 200
+    R = sp.random(n, n, density=0.003, random_state=9)
+    K = (_laplacian(n) + 0.1 * (R + R.T)).tocsr()
+    C, M = 0.01 * sp.eye(n, format="csr"), sp.eye(n, format="csr")
+    ref = Refactorizer(symmetric=True)
+    x = rng.standard_normal((n, 3)) + 1j * rng.standard_normal((n, 3))
+    for w in (0.1, 0.9, 1.7):
+        A = (K + 1j * w * C - w * w * M).tocsr()
+        np.testing.assert_allclose(ref.factorize(sp.triu(A, format="csr")).solve(A @ x), x, rtol=1e-8, atol=1e-10)
+    assert ref.analyses == 1 and ref.factorizations == 3
+    with pytest.raises(ValueError, match="one kind"):
+        ref.factorize(sp.triu(K, format="csr"))
