@@ -22,8 +22,8 @@ Two paths (docs/harmonic.md):
   solved at every frequency through one QZ decomposition of its linearisation. Expansion
   points are added greedily where a residual indicator is largest, then the basis is checked
   against direct solves (band ends, the reduced response's peak, the indicator's largest
-  maxima, at least ``MIN_CHECKS``); a failed check becomes a new expansion point, and after ``MAX_ENRICHMENTS`` rounds the sweep falls back to direct
-  solves at every frequency.
+  maxima, at least ``MIN_CHECKS``); a failed check becomes a new expansion point, and after
+  ``MAX_ENRICHMENTS`` rounds the sweep falls back to direct solves at every frequency.
 
 Error measure: the largest over check frequencies f and outputs p of
 ``||H_red,p(f) - H_dir,p(f)||_F / max(||H_dir,p(f)||_F, 1e-3 sqrt(3))``, the Frobenius norm
@@ -116,7 +116,7 @@ class _Pencil:
             self.values[i, np.searchsorted(key, _column_major_keys(X))] = X.data
         self.K, self.C, self.M = (X.tocsr() for X in mats)
         self.F, self.D = F, D
-        self.products = np.zeros((3, n, 0))
+        self.products, self.multiplied = np.zeros((3, n, 0)), np.zeros((n, 0))
         self.symmetric = all(_is_symmetric(X) for X in mats)
         self.factorizer = Refactorizer(symmetric=self.symmetric)
         self.shape = (n, n)
@@ -137,13 +137,16 @@ class _Pencil:
         return sp.csr_matrix((data, self.indices_csr, self.indptr_csr), shape=self.shape)
 
     def times(self, V: NDArray[np.float64]) -> NDArray[np.float64]:
-        """[K V, C V, M V] (3, n, r) for a basis V (n, r) that only ever grows by columns:
-        each column is multiplied once."""
-        new = V[:, self.products.shape[2]:]
-        if new.shape[1]:
-            self.products = np.concatenate([self.products, np.stack([X @ new for X in (self.K, self.C, self.M)])],
-                                           axis=2)
-        return self.products[:, :, :V.shape[1]]
+        """[K V, C V, M V] (3, n, r). The reduced sweep's basis only grows by columns, so the
+        products of the columns multiplied last time (``multiplied``) are kept and only new
+        columns are multiplied; any other V is multiplied whole."""
+        r_old = self.multiplied.shape[1]
+        if V.shape[1] < r_old or not np.array_equal(V[:, :r_old], self.multiplied):
+            self.products, self.multiplied, r_old = np.zeros((3, self.n, 0)), np.zeros((self.n, 0)), 0
+        new = V[:, r_old:]
+        self.products = np.concatenate([self.products, np.stack([X @ new for X in (self.K, self.C, self.M)])], axis=2)
+        self.multiplied = V.copy()
+        return self.products
 
     def load(self, w: float) -> NDArray[np.complex128]:
         """F + i w D, (n, 3)."""
