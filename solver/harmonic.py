@@ -119,22 +119,23 @@ class _Pencil:
         self.products, self.multiplied = np.zeros((3, n, 0)), np.zeros((n, 0))
         self.symmetric = all(_is_symmetric(X) for X in mats)
         self.factorizer = Refactorizer(symmetric=self.symmetric)
-        self.shape = (n, n)
-        self.values_csr = self.indices_csr = self.indptr_csr = None
         if self.symmetric:
-            columns = np.repeat(np.arange(n), np.diff(self.indptr))
-            lower = self.indices >= columns
-            self.values_csr, self.indices_csr = self.values[:, lower], self.indices[lower]
-            self.indptr_csr = np.concatenate([[0], np.cumsum(np.bincount(columns[lower], minlength=n))])
+            self._keep_upper_triangle()
+
+    def _keep_upper_triangle(self) -> None:
+        """Store only the upper triangle, as CSR: the lower triangle of the CSC pattern read by
+        rows (the pencil is symmetric, so both are the same entries)."""
+        columns = np.repeat(np.arange(self.n), np.diff(self.indptr))
+        lower = self.indices >= columns
+        self.values, self.indices = self.values[:, lower], self.indices[lower]
+        self.indptr = np.concatenate([[0], np.cumsum(np.bincount(columns[lower], minlength=self.n))])
 
     def matrix(self, w: float) -> sp.csr_matrix | sp.csc_matrix:
         """K + i w C - w^2 M (n, n) complex: whole (CSC) if the pencil is not symmetric, else its
-        upper triangle (CSR), which is the lower one of the CSC pattern read by rows."""
-        if not self.symmetric:
-            data = self.values[0] + 1j * w * self.values[1] - w * w * self.values[2]
-            return sp.csc_matrix((data, self.indices, self.indptr), shape=self.shape)
-        data = self.values_csr[0] + 1j * w * self.values_csr[1] - w * w * self.values_csr[2]
-        return sp.csr_matrix((data, self.indices_csr, self.indptr_csr), shape=self.shape)
+        upper triangle (CSR)."""
+        data = self.values[0] + 1j * w * self.values[1] - w * w * self.values[2]
+        layout = sp.csr_matrix if self.symmetric else sp.csc_matrix
+        return layout((data, self.indices, self.indptr), shape=(self.n, self.n))
 
     def times(self, V: NDArray[np.float64]) -> NDArray[np.float64]:
         """[K V, C V, M V] (3, n, r). The reduced sweep's basis only grows by columns, so the

@@ -230,11 +230,11 @@ class Refactorizer:
         """Factor of the square sparse matrix ``A``; ``.solve(b)`` takes (n,) or (n, k)."""
         self.generation += 1
         self.factorizations += 1
+        if A.shape[0] < SMALL:
+            return factorize(A, self.symmetric)
         A = _sorted_csr(A)
         if self.symmetric:
             _require_upper(A)
-        if A.shape[0] < SMALL:
-            return _SuperLU(_full(A) if self.symmetric else A)
         mtype = MATRIX_TYPES[self.symmetric, np.iscomplexobj(A.data)]
         if self.solver is not None and self.solver.mtype != mtype:
             raise ValueError("a Refactorizer factorises matrices of one kind: all real or all complex")
@@ -249,7 +249,7 @@ class Refactorizer:
         self.analyses += 1
         perturbed = _pardiso_factorize(self.solver, embedded, 12)
         if perturbed and self.symmetric:
-            return _Pardiso(_sorted_csr(_full(A)), symmetric=False)
+            return factorize(_full(A))
         if perturbed:
             raise _singular(perturbed)
         _no_refinement(self.solver)
