@@ -41,6 +41,11 @@ from solver.rigid import (RigidBodies, inv_left_jacobian, log_so3, point_force_g
 
 FloatArray = NDArray[np.float64]
 
+HINGE_LOCK_N_M_PER_RAD = 5.0e3
+"""Stiffness on the two rotations a hinge does not allow (N m/rad), 2e5 times the finger joint's:
+a penalty, stiff enough that raising it further no longer moves the hand's modes (at 50 N m/rad
+they lay up to 8 % low, docs/harmonic.md)."""
+
 
 @dataclass(frozen=True)
 class JointSpring:
@@ -117,7 +122,7 @@ class Joints:
 
     def __init__(self, joints: Sequence[Joint], springs: Sequence[JointSpring], bodies: RigidBodies,
                  translational_penalty_n_per_m: float = 1e6,
-                 rotational_lock_n_m_per_rad: float = 50.0) -> None:
+                 rotational_lock_n_m_per_rad: float = HINGE_LOCK_N_M_PER_RAD) -> None:
         if len(joints) != len(springs):
             raise ValueError(f"{len(joints)} joints but {len(springs)} springs")
         self.bodies = bodies

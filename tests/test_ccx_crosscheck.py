@@ -20,7 +20,7 @@ pytestmark = [pytest.mark.slow,
               pytest.mark.skipif(shutil.which("ccx") is None, reason="Debian's calculix-ccx is not installed")]
 
 
-@pytest.mark.xfail(strict=True, reason="measured 2026-12-13 (model 0.2.0): ccx reports 19.8 N of finger "
+@pytest.mark.xfail(strict=True, reason="measured 2026-12-13 (model 0.3.0): ccx reports 19.7 N of finger "
                    "contact force under havsim's 30 N moments (-34 %); the deck differs in skin (S6 shells "
                    "with bending stiffness, carrying compression, against tension-field membranes), moment "
                    "direction (fixed global axes against the joint's conservative load), a 20 % residual "

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import scipy.sparse.linalg as sla
 
 from solver import excitation
 from solver.excitation import TABLE3_EULER_DEG
@@ -38,6 +39,24 @@ def test_linearised_system_is_symmetric(model):
         assert abs(A - A.T).max() <= 1e-10 * abs(A).max()
 
 
+def _lowest_frequencies_hz(lin, k: int = 14) -> np.ndarray:
+    vals = sla.eigsh(lin.K, k=k, M=lin.M, sigma=0.0, return_eigenvectors=False)
+    return np.sort(np.sqrt(vals)) / (2 * np.pi)
+
+
+def test_hinge_locks_are_stiff_enough_not_to_set_the_modes(model):
+    """The lock on a hinge's two other axes is a penalty (``solver.joints.HINGE_LOCK_N_M_PER_RAD``):
+    gripped again with it ten times stiffer, the lowest 14 modes of the model (2.6 to 40 Hz) move
+    by under 1 %. At model 0.2.0's 50 N m/rad they moved by up to 8 % (docs/harmonic.md)."""
+    system, _, lin, _, _ = model
+    stiffer = HandArmSystem(system.mesh, system.params)
+    joints = stiffer.joints
+    joints.stiffness = np.where(joints.free_axes, joints.stiffness, 10.0 * joints.stiffness)
+    state = GripSolver(stiffer, 30.0).run()
+    np.testing.assert_allclose(_lowest_frequencies_hz(linearise(stiffer, state)), _lowest_frequencies_hz(lin),
+                               rtol=0.01)
+
+
 def test_high_frequency_isolation_of_the_arm(model):
     """Above 200 Hz the rss transmissibility of upper arm, forearm and wrist is far below 1."""
     *_, reduced = model
@@ -62,7 +81,7 @@ def test_low_frequency_limit_of_the_rss(model):
 
 @pytest.mark.xfail(strict=True, reason="the lowest mode, the elbow swinging sideways (x) about the "
                    "shoulder-hand line, lies at 2.6 Hz with havsim2026 (1.6 Hz with wang2022) and lifts the "
-                   "same-axis x transmissibility at 1 Hz to 1.21 at upper arm and forearm (rss 1.08; "
+                   "same-axis x transmissibility at 1 Hz to 1.20 at upper arm and forearm (rss 1.08; "
                    "docs/harmonic.md)")
 def test_low_frequency_limit_per_axis(model):
     *_, reduced = model

@@ -7,7 +7,7 @@ import pytest
 import scipy.linalg as sla
 
 from solver.handarm import Bone, Joint
-from solver.joints import JointSpring, Joints, ground_springs, springs_from_parameters
+from solver.joints import HINGE_LOCK_N_M_PER_RAD, JointSpring, Joints, ground_springs, springs_from_parameters
 from solver.parameters import load_set
 from solver.rigid import RigidBodies, rodrigues
 
@@ -77,7 +77,7 @@ def test_force_is_energy_gradient_and_tangent_is_consistent(kind: str, penalty: 
     assert np.abs(k.toarray() - k_fd).max() < 1e-7 * scale_k
 
 
-@pytest.mark.parametrize("axis, stiffness", [(0, 0.025), (1, 50.0), (2, 50.0)])
+@pytest.mark.parametrize("axis, stiffness", [(0, 0.025), (1, HINGE_LOCK_N_M_PER_RAD), (2, HINGE_LOCK_N_M_PER_RAD)])
 def test_hinge_locks_off_axis_rotation_but_not_flexion(axis: int, stiffness: float) -> None:
     joints = make_joints("hinge")
     b = joints.bodies

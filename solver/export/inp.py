@@ -48,7 +48,7 @@ from numpy.typing import NDArray
 
 from solver.errors import InvalidModelError, SolverError
 from solver.handarm import SKIN_GROUPS, TISSUE_REGIONS, HandArmMesh, Joint
-from solver.joints import springs_from_parameters
+from solver.joints import HINGE_LOCK_N_M_PER_RAD, springs_from_parameters
 from solver.parameters import Parameters
 
 JOB_NAME = "havsim"
@@ -56,9 +56,6 @@ JOB_NAME = "havsim"
 
 LINK_STIFFNESS_N_PER_M = 1.0e7
 """Translational stiffness of each of the three joint links (N/m): 30 N moves a joint 3 um."""
-
-LOCK_STIFFNESS_N_M_PER_RAD = 1.0e3
-"""Rotational stiffness on the rotations a hinge does not allow (N m/rad), 4e4 x the finger joint."""
 
 JOINT_ARM_M = 0.005
 """Distance of the joint-spring points from the joint centre (m)."""
@@ -218,7 +215,7 @@ def _joint_rotational_stiffness(mesh: HandArmMesh, params: Parameters) -> NDArra
     k = np.array([s.stiffness_n_m_per_rad for s in springs])
     hinge = np.array([j.type == "hinge" for j in mesh.joints])
     out = np.repeat(k[:, None], 3, axis=1)
-    out[hinge, 1:] = LOCK_STIFFNESS_N_M_PER_RAD
+    out[hinge, 1:] = HINGE_LOCK_N_M_PER_RAD
     return out
 
 
