@@ -24,8 +24,8 @@ pytestmark = [pytest.mark.slow,
                    "contact force under havsim's 30 N moments (-34 %); the deck differs in skin (S6 shells "
                    "with bending stiffness, carrying compression, against tension-field membranes), moment "
                    "direction (fixed global axes against the joint's conservative load), a 20 % residual "
-                   "handle shrink, and no self-contact; its fingers rub 60-140 % harder (tangential 0.43-0.67 "
-                   "of normal against havsim's 0.26-0.30): friction carries more of the moments; docs/calculix.md")
+                   "handle shrink, and no self-contact; not in the friction path: with friction 2 (no "
+                   "sliding) ccx still reports 35 % less; docs/calculix.md")
 def test_ccx_agrees_with_havsim_on_the_coarse_grip(tmp_path):
     request = SimulationRequest.model_validate({"grip_force_n": 30, "mesh": {"resolution": "coarse"}})
     grip = pipeline.run(request).result.grip

@@ -47,7 +47,8 @@ def _lowest_frequencies_hz(lin, k: int = 14) -> np.ndarray:
 def test_hinge_locks_are_stiff_enough_not_to_set_the_modes(model):
     """The lock on a hinge's two other axes is a penalty (``solver.joints.HINGE_LOCK_N_M_PER_RAD``):
     gripped again with it ten times stiffer, the lowest 14 modes of the model (2.6 to 40 Hz) move
-    by under 1 %. At model 0.2.0's 50 N m/rad they moved by up to 8 % (docs/harmonic.md)."""
+    by under 1 %. From model 0.2.0's 50 N m/rad (to 500) they moved by up to 17 %, two modes near
+    30 Hz crossing (docs/harmonic.md)."""
     system, _, lin, _, _ = model
     stiffer = HandArmSystem(system.mesh, system.params)
     joints = stiffer.joints
