@@ -125,6 +125,9 @@ class CalibrationConfig(_Strict):
             unknown = sorted(set(var.parameters) - set(known))
             if unknown:
                 raise ValueError(f"variables.{name}: unknown parameter(s) {unknown}")
+            zero = sorted(p for p in var.parameters if known[p] == 0)
+            if zero:
+                raise ValueError(f"variables.{name}: {zero} is 0 in {self.base_set}, and a factor cannot move it")
         fitted = [p for v in self.variables.values() for p in v.parameters]
         if len(fitted) != len(set(fitted)):
             raise ValueError("a parameter appears in more than one variable")

@@ -52,20 +52,25 @@ class InvariantTangent:
 
 @dataclass(frozen=True)
 class MooneyRivlin:
-    """Compressible Mooney-Rivlin solid in the Abaqus form of Eq. (1), SI units.
+    """Compressible Mooney-Rivlin solid in the Abaqus form of Eq. (1), SI units, with an
+    optional strain-stiffening C20 term (Abaqus ``POLYNOMIAL, N=2`` with C11 = C02 = 0).
 
-    W = C10 (I1bar - 3) + C01 (I2bar - 3) + (J - 1)^2 / D1, with I1bar = J^(-2/3) I1,
-    I2bar = J^(-4/3) I2, J = det F. Small-strain limits: mu0 = 2 (C10 + C01), K0 = 2 / D1.
+    W = C10 (I1bar - 3) + C20 (I1bar - 3)^2 + C01 (I2bar - 3) + (J - 1)^2 / D1, with
+    I1bar = J^(-2/3) I1, I2bar = J^(-4/3) I2, J = det F. Small-strain limits:
+    mu0 = 2 (C10 + C01), K0 = 2 / D1 (C20 only stiffens at finite strain). C20 = 0 is Eq. (1).
     """
 
     c10_pa: float
     c01_pa: float
     d1_per_pa: float
+    c20_pa: float = 0.0
 
     @classmethod
-    def from_parameters(cls, c10_kpa: float, c01_kpa: float, d1_per_mpa: float) -> MooneyRivlin:
-        """From Table 2 units: C10, C01 in kPa, D1 in 1/MPa (MODEL.md 2)."""
-        return cls(c10_pa=1e3 * c10_kpa, c01_pa=1e3 * c01_kpa, d1_per_pa=1e-6 * d1_per_mpa)
+    def from_parameters(cls, c10_kpa: float, c01_kpa: float, d1_per_mpa: float,
+                        c20_kpa: float = 0.0) -> MooneyRivlin:
+        """From Table 2 units: C10, C01, C20 in kPa, D1 in 1/MPa (MODEL.md 2)."""
+        return cls(c10_pa=1e3 * c10_kpa, c01_pa=1e3 * c01_kpa, d1_per_pa=1e-6 * d1_per_mpa,
+                   c20_pa=1e3 * c20_kpa)
 
     @property
     def mu0_pa(self) -> float:
@@ -86,15 +91,20 @@ class MooneyRivlin:
         """W (...) in J/m^3 per reference volume from C (..., 3, 3); needs det C > 0."""
         i1, i2, i3 = _invariants(c)
         j = np.sqrt(i3)
-        return (self.c10_pa * (i1 * i3 ** (-1.0 / 3.0) - 3.0)
+        f1 = i1 * i3 ** (-1.0 / 3.0) - 3.0
+        return (self.c10_pa * f1 + self.c20_pa * f1 ** 2
                 + self.c01_pa * (i2 * i3 ** (-2.0 / 3.0) - 3.0)
                 + (j - 1.0) ** 2 / self.d1_per_pa)
+
+    def _g1(self, i1: NDArray[np.float64], i3: NDArray[np.float64]) -> NDArray[np.float64]:
+        """dW/dI1bar = C10 + 2 C20 (I1bar - 3) (...): the C10 of a Mooney-Rivlin solid at this strain."""
+        return self.c10_pa + 2.0 * self.c20_pa * (i1 * i3 ** (-1.0 / 3.0) - 3.0)
 
     def _w3(self, i1: NDArray[np.float64], i2: NDArray[np.float64], i3: NDArray[np.float64]
             ) -> NDArray[np.float64]:
         """dW/dI3 (...) (see ``pk2_and_tangent``)."""
         j = np.sqrt(i3)
-        return (-self.c10_pa * i1 * i3 ** (-4.0 / 3.0) / 3.0
+        return (-self._g1(i1, i3) * i1 * i3 ** (-4.0 / 3.0) / 3.0
                 - 2.0 * self.c01_pa * i2 * i3 ** (-5.0 / 3.0) / 3.0
                 + (j - 1.0) / (self.d1_per_pa * j))
 
@@ -106,7 +116,7 @@ class MooneyRivlin:
     def _pk2(self, c: NDArray[np.float64], i1: NDArray[np.float64], i2: NDArray[np.float64],
              i3: NDArray[np.float64], c_inv: NDArray[np.float64]) -> NDArray[np.float64]:
         """S from C, its invariants and its inverse (see ``pk2``)."""
-        w1 = self.c10_pa * i3 ** (-1.0 / 3.0)
+        w1 = self._g1(i1, i3) * i3 ** (-1.0 / 3.0)
         w2 = self.c01_pa * i3 ** (-2.0 / 3.0)
         w3 = self._w3(i1, i2, i3)
         eye = np.broadcast_to(_I3, c.shape)
@@ -133,32 +143,35 @@ class MooneyRivlin:
                               ) -> tuple[NDArray[np.float64], InvariantTangent]:
         """S (..., 3, 3) and the terms of CC = dS/dE from C (..., 3, 3); needs det C > 0.
 
-        W is written in the invariants (I1, I2, I3) of C with partials W_a, W_ab:
-        W_1 = C10 I3^(-1/3), W_2 = C01 I3^(-2/3),
-        W_3 = -C10 I1 I3^(-4/3)/3 - 2 C01 I2 I3^(-5/3)/3 + (J - 1)/(D1 J),
-        W_13 = -C10 I3^(-4/3)/3, W_23 = -2 C01 I3^(-5/3)/3,
-        W_33 = 4 C10 I1 I3^(-7/3)/9 + 10 C01 I2 I3^(-8/3)/9 + 1/(2 D1 J^3), the others zero.
+        W is written in the invariants (I1, I2, I3) of C with partials W_a, W_ab; with
+        g1 = C10 + 2 C20 (I1bar - 3) and g11 = 2 C20 (the first two derivatives in I1bar):
+        W_1 = g1 I3^(-1/3), W_2 = C01 I3^(-2/3), W_11 = g11 I3^(-2/3),
+        W_3 = -g1 I1 I3^(-4/3)/3 - 2 C01 I2 I3^(-5/3)/3 + (J - 1)/(D1 J),
+        W_13 = -g1 I3^(-4/3)/3 - g11 I1 I3^(-5/3)/3, W_23 = -2 C01 I3^(-5/3)/3,
+        W_33 = 4 g1 I1 I3^(-7/3)/9 + g11 I1^2 I3^(-8/3)/9 + 10 C01 I2 I3^(-8/3)/9 + 1/(2 D1 J^3),
+        the others zero.
         With dI1/dC = 1, dI2/dC = I1 1 - C, dI3/dC = I3 C^-1:
         S = 2 (W_1 dI1 + W_2 dI2 + W_3 dI3), and
         CC = 4 (sum_ab W_ab dIa x dIb + W_2 (1 x 1 - II) + W_3 I3 (C^-1 x C^-1 - C^-1 (.) C^-1)),
         written as 4 (sum_pq M_pq V_p x V_q - W_2 II - W_3 I3 C^-1 (.) C^-1) with V = (1, C,
-        C^-1), M_11 = W_2, M_13 = I3 (W_13 + I1 W_23), M_23 = -I3 W_23,
+        C^-1), M_11 = W_11 + W_2, M_13 = I3 (W_13 + I1 W_23), M_23 = -I3 W_23,
         M_33 = I3^2 W_33 + I3 W_3 (M symmetric, the others zero). The assembly pulls these terms
         back to the element without forming the 81 components of CC (``solver.assembly``).
         """
         i1, i2, i3 = _invariants(c)
         j = np.sqrt(i3)
-        c10, c01, d1 = self.c10_pa, self.c01_pa, self.d1_per_pa
+        g1, g11, c01, d1 = self._g1(i1, i3), 2.0 * self.c20_pa, self.c01_pa, self.d1_per_pa
         w2 = c01 * i3 ** (-2.0 / 3.0)
         w3 = self._w3(i1, i2, i3)
-        w13 = -c10 * i3 ** (-4.0 / 3.0) / 3.0
+        w11 = g11 * i3 ** (-2.0 / 3.0)
+        w13 = -g1 * i3 ** (-4.0 / 3.0) / 3.0 - g11 * i1 * i3 ** (-5.0 / 3.0) / 3.0
         w23 = -2.0 * c01 * i3 ** (-5.0 / 3.0) / 3.0
-        w33 = (4.0 * c10 * i1 * i3 ** (-7.0 / 3.0) / 9.0
+        w33 = (4.0 * g1 * i1 * i3 ** (-7.0 / 3.0) / 9.0 + g11 * i1 ** 2 * i3 ** (-8.0 / 3.0) / 9.0
                + 10.0 * c01 * i2 * i3 ** (-8.0 / 3.0) / 9.0 + 0.5 / (d1 * j ** 3))
         c_inv = inv3(c)
         basis = np.stack([np.broadcast_to(_I3, c.shape), c, c_inv], axis=-3)
         coef = np.zeros(c.shape[:-2] + (3, 3))
-        coef[..., 0, 0] = w2
+        coef[..., 0, 0] = w11 + w2
         coef[..., 0, 2] = coef[..., 2, 0] = i3 * (w13 + w23 * i1)
         coef[..., 1, 2] = coef[..., 2, 1] = -w23 * i3
         coef[..., 2, 2] = w33 * i3 ** 2 + w3 * i3

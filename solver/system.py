@@ -30,6 +30,9 @@ from solver.parameters import Parameters
 from solver.result import FINGERS
 from solver.rigid import RigidBodies
 
+_TISSUE_FIELDS = ("c10_kpa", "c01_kpa", "d1_per_mpa", "c20_kpa")
+"""A tissue region's parameters in the order of ``MooneyRivlin.from_parameters``."""
+
 SELF_CONTACT_PAIRS = (("thumb", "index"), ("index", "middle"), ("middle", "ring"), ("ring", "little"))
 """Neighbouring digits that may press on each other (self-contact of the hand)."""
 
@@ -73,8 +76,8 @@ class HandArmSystem:
         self.params = params
         n = len(mesh.nodes)
         self.n_nodes = n
-        tissues = [MooneyRivlin.from_parameters(getattr(params, f"{r}_c10_kpa"), getattr(params, f"{r}_c01_kpa"),
-                                                getattr(params, f"{r}_d1_per_mpa")) for r in TISSUE_REGIONS]
+        tissues = [MooneyRivlin.from_parameters(*(getattr(params, f"{r}_{c}") for c in _TISSUE_FIELDS))
+                   for r in TISSUE_REGIONS]
         self.solid = SolidAssembler(mesh.nodes, mesh.tets, tissues, mesh.tet_region)
         self.skin = MembraneAssembler(mesh.nodes, mesh.skin_tris, WrinklingMembrane(
             params.skin_e_mpa * 1e6, params.skin_nu, params.skin_thickness_mm * 1e-3))

@@ -96,6 +96,8 @@ def test_config_validation_names_the_problem():
         config(variables={"x": {"parameters": ["no_such"], "bounds": [0.5, 2], "rationale": "r"}})
     with pytest.raises(ValidationError, match="lower <= 1 <= upper"):
         config(variables={"x": {"parameters": ["skin_e_mpa"], "bounds": [2, 4], "rationale": "r"}})
+    with pytest.raises(ValidationError, match=r"\['hand_tissue_c20_kpa'\] is 0 in wang2022"):
+        config(variables={"x": {"parameters": ["hand_tissue_c20_kpa"], "bounds": [0.5, 2], "rationale": "r"}})
     with pytest.raises(ValidationError, match="more than one variable"):
         config(variables={"a": {"parameters": ["skin_e_mpa"], "bounds": [0.5, 2], "rationale": "r"},
                           "b": {"parameters": ["skin_e_mpa"], "bounds": [0.5, 2], "rationale": "r"}})

@@ -17,6 +17,7 @@ from scipy.optimize import brentq
 from solver.materials import LinearElasticMembrane, MooneyRivlin, WrinklingMembrane
 
 HAND = MooneyRivlin.from_parameters(c10_kpa=1.9, c01_kpa=3.4, d1_per_mpa=3.2)   # Table 2
+STIFFENING = MooneyRivlin.from_parameters(c10_kpa=1.9, c01_kpa=3.4, d1_per_mpa=3.2, c20_kpa=5.0)
 ARM = MooneyRivlin.from_parameters(c10_kpa=1.5, c01_kpa=3.3, d1_per_mpa=3.6)
 
 
@@ -36,7 +37,7 @@ def test_table2_units_and_small_strain_moduli() -> None:
     assert ARM.nu0 == pytest.approx(0.49, abs=0.005)
 
 
-@pytest.mark.parametrize("mat", [HAND, ARM])
+@pytest.mark.parametrize("mat", [HAND, ARM, STIFFENING])
 def test_small_strain_limit_is_isotropic_linear_elasticity(mat: MooneyRivlin) -> None:
     """At C = 1 the tangent is K0 1x1 + 2 mu0 (II - 1x1/3), and S(small eps) = that : eps."""
     eye = np.eye(3)
@@ -58,15 +59,17 @@ def uniaxial_closed_form(mat: MooneyRivlin, stretch: float) -> tuple[float, floa
     """Lateral stretch mu and axial Cauchy stress of compressible uniaxial stress.
 
     F = diag(l, m, m), J = l m^2, a = J^(-2/3) l^2, b = J^(-2/3) m^2 (Bbar = diag(a, b, b)).
-    T = (C10 + C01 I1bar) Bbar - C01 Bbar^2 = diag(t1, t2, t2) with t1 - t2 = (a - b)(C10 + C01 b),
-    so sigma_11 = (4/3J)(a - b)(C10 + C01 b) + p and sigma_22 = -(2/3J)(a - b)(C10 + C01 b) + p,
+    With g1 = C10 + 2 C20 (I1bar - 3), I1bar = a + 2 b:
+    T = (g1 + C01 I1bar) Bbar - C01 Bbar^2 = diag(t1, t2, t2) with t1 - t2 = (a - b)(g1 + C01 b),
+    so sigma_11 = (4/3J)(a - b)(g1 + C01 b) + p and sigma_22 = -(2/3J)(a - b)(g1 + C01 b) + p,
     p = 2 (J - 1)/D1. The lateral stretch solves sigma_22 = 0; then
-    sigma_11 = sigma_11 - sigma_22 = (2/J)(a - b)(C10 + C01 b).
+    sigma_11 = sigma_11 - sigma_22 = (2/J)(a - b)(g1 + C01 b).
     """
     def parts(m: float) -> tuple[float, float, float]:
         j = stretch * m * m
         a, b = j ** (-2 / 3) * stretch ** 2, j ** (-2 / 3) * m ** 2
-        return j, (a - b) * (mat.c10_pa + mat.c01_pa * b), 2 * (j - 1) / mat.d1_per_pa
+        g1 = mat.c10_pa + 2 * mat.c20_pa * (a + 2 * b - 3)
+        return j, (a - b) * (g1 + mat.c01_pa * b), 2 * (j - 1) / mat.d1_per_pa
 
     def lateral(m: float) -> float:
         j, dev, p = parts(m)
@@ -77,10 +80,11 @@ def uniaxial_closed_form(mat: MooneyRivlin, stretch: float) -> tuple[float, floa
     return m, 2 / j * dev
 
 
+@pytest.mark.parametrize("mat", [HAND, STIFFENING])
 @pytest.mark.parametrize("stretch", [0.6, 0.85, 1.2, 1.8])
-def test_uniaxial_tension_and_compression(stretch: float) -> None:
-    m, sigma11 = uniaxial_closed_form(HAND, stretch)
-    sigma = cauchy(HAND, np.diag([stretch, m, m]))
+def test_uniaxial_tension_and_compression(mat: MooneyRivlin, stretch: float) -> None:
+    m, sigma11 = uniaxial_closed_form(mat, stretch)
+    sigma = cauchy(mat, np.diag([stretch, m, m]))
     assert sigma[0, 0] == pytest.approx(sigma11, rel=1e-9)
     assert np.abs(sigma[1:, 1:]).max() < 1e-8 * abs(sigma11)
     assert np.abs(sigma - np.diag(np.diag(sigma))).max() < 1e-10 * abs(sigma11)
@@ -90,15 +94,16 @@ def test_uniaxial_tension_and_compression(stretch: float) -> None:
     assert np.sign(sigma11) == np.sign(stretch - 1)
 
 
+@pytest.mark.parametrize("mat", [HAND, STIFFENING])
 @pytest.mark.parametrize("gamma", [0.1, 0.5, 1.0])
-def test_simple_shear(gamma: float) -> None:
-    """F = 1 + gamma e1 x e2, J = 1, Bbar = B. From the formula above:
-    sigma_12 = 2 (C10 + C01) gamma, N1 = sigma_11 - sigma_22 = 2 (C10 + C01) gamma^2,
-    N2 = sigma_22 - sigma_33 = -2 C01 gamma^2, sigma_33 = (2/3) gamma^2 (C01 - C10)."""
+def test_simple_shear(mat: MooneyRivlin, gamma: float) -> None:
+    """F = 1 + gamma e1 x e2, J = 1, Bbar = B, I1bar = 3 + gamma^2. From the formula above, with
+    c10 = g1 = C10 + 2 C20 gamma^2: sigma_12 = 2 (c10 + C01) gamma, N1 = sigma_11 - sigma_22 =
+    2 (c10 + C01) gamma^2, N2 = sigma_22 - sigma_33 = -2 C01 gamma^2, sigma_33 = (2/3) gamma^2 (C01 - c10)."""
     f = np.eye(3)
     f[0, 1] = gamma
-    sigma = cauchy(HAND, f)
-    c10, c01 = HAND.c10_pa, HAND.c01_pa
+    sigma = cauchy(mat, f)
+    c10, c01 = mat.c10_pa + 2 * mat.c20_pa * gamma ** 2, mat.c01_pa
     assert sigma[0, 1] == pytest.approx(2 * (c10 + c01) * gamma, rel=1e-10)
     assert sigma[0, 0] - sigma[1, 1] == pytest.approx(2 * (c10 + c01) * gamma ** 2, rel=1e-9)
     assert sigma[1, 1] - sigma[2, 2] == pytest.approx(-2 * c01 * gamma ** 2, rel=1e-9)
@@ -112,12 +117,13 @@ def random_c(rng: np.random.Generator, scale: float = 0.3) -> np.ndarray:
     return f.T @ f
 
 
-def test_pk2_is_derivative_of_energy_and_tangent_of_pk2() -> None:
+@pytest.mark.parametrize("mat", [HAND, STIFFENING])
+def test_pk2_is_derivative_of_energy_and_tangent_of_pk2(mat: MooneyRivlin) -> None:
     """S = 2 dW/dC and CC = 2 dS/dC by central differences (symmetric perturbations)."""
     rng = np.random.default_rng(11)
     c = random_c(rng)
-    s, tangent = HAND.pk2_and_tangent(c)
-    np.testing.assert_allclose(HAND.pk2(c), s, rtol=1e-13, atol=1e-9)
+    s, tangent = mat.pk2_and_tangent(c)
+    np.testing.assert_allclose(mat.pk2(c), s, rtol=1e-13, atol=1e-9)
     h = 1e-6
     ds_num = np.zeros((3, 3, 3, 3))
     dw_num = np.zeros((3, 3))
@@ -126,9 +132,9 @@ def test_pk2_is_derivative_of_energy_and_tangent_of_pk2() -> None:
             dc = np.zeros((3, 3))
             dc[k, l] += h / 2
             dc[l, k] += h / 2
-            ds_num[:, :, k, l] = (HAND.pk2(c + dc) - HAND.pk2(c - dc)) / h
-            dw_num[k, l] = (HAND.strain_energy_density(c + dc)
-                            - HAND.strain_energy_density(c - dc)) / h
+            ds_num[:, :, k, l] = (mat.pk2(c + dc) - mat.pk2(c - dc)) / h
+            dw_num[k, l] = (mat.strain_energy_density(c + dc)
+                            - mat.strain_energy_density(c - dc)) / h
     assert np.abs(ds_num - tangent).max() < 1e-6 * np.abs(tangent).max()
     assert np.abs(dw_num - s).max() < 1e-6 * np.abs(s).max()
 

@@ -322,18 +322,28 @@ def _element_cards(mesh: HandArmMesh, num: _Numbering) -> str:
     return "".join(text)
 
 
+def _hyperelastic_card(p: Parameters, region: str) -> str:
+    """A tissue's ``*HYPERELASTIC`` card in SI: Eq. (1) as MOONEY-RIVLIN, or with a C20 term as
+    POLYNOMIAL N=2 (C10, C01, C20, C11, C02, D1, D2 on one line; C11 = C02 = 0). ccx 2.20
+    divides by D2 (D2 = 0 gave a pressure 2500 times too large), so D2 is written so large
+    that its (J - 1)^4 / D2 term vanishes."""
+    c10, c01, c20 = (getattr(p, f"{region}_{c}_kpa") * 1e3 for c in ("c10", "c01", "c20"))
+    d1 = getattr(p, f"{region}_d1_per_mpa") * 1e-6
+    if c20 == 0:
+        return f"*HYPERELASTIC, MOONEY-RIVLIN\n{_real(c10)}, {_real(c01)}, {_real(d1)}\n"
+    values = ", ".join(_real(v) for v in (c10, c01, c20, 0.0, 0.0, d1, 1e30))
+    return f"*HYPERELASTIC, POLYNOMIAL, N=2\n{values}\n"
+
+
 def _property_cards(mesh: HandArmMesh, p: Parameters, num: _Numbering) -> str:
     """Materials (SI), sections, bone masses, joint and ground spring constants."""
     text = []
     for r, region in enumerate(TISSUE_REGIONS):
         if not (mesh.tet_region == r).any():
             continue
-        c10, c01 = (getattr(p, f"{region}_{c}_kpa") * 1e3 for c in ("c10", "c01"))
-        d1 = getattr(p, f"{region}_d1_per_mpa") * 1e-6
         rho = getattr(p, f"{region}_density_kg_m3")
         name = region.upper()
-        text.append(f"*MATERIAL, NAME=M_{name}\n*HYPERELASTIC, MOONEY-RIVLIN\n"
-                    f"{_real(c10)}, {_real(c01)}, {_real(d1)}\n*DENSITY\n{_real(rho)}\n"
+        text.append(f"*MATERIAL, NAME=M_{name}\n{_hyperelastic_card(p, region)}*DENSITY\n{_real(rho)}\n"
                     f"*SOLID SECTION, ELSET={name}, MATERIAL=M_{name}\n")
     text.append(f"*MATERIAL, NAME=M_SKIN\n*ELASTIC\n{_real(p.skin_e_mpa * 1e6)}, {_real(p.skin_nu)}\n"
                 f"*DENSITY\n{_real(p.skin_density_kg_m3)}\n"
