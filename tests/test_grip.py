@@ -130,12 +130,17 @@ def test_sensor_peaks_rise_with_force_highest_under_index_and_middle(table4_swee
         assert all(0.0 < p[f] <= point[force][f] for f in FINGERS), (force, p, point[force])
 
 
+@pytest.fixture(scope="module")
+def default_sweep() -> dict[float, GripResult]:
+    return _grips_at_table4_forces("default")
+
+
 @pytest.mark.slow
-def test_default_mesh_peaks_rise_with_force_highest_under_index_and_middle():
+def test_default_mesh_peaks_rise_with_force_highest_under_index_and_middle(default_sweep):
     """Issue 2 on the default mesh, where a finger's contact patch spans tens of faces: every
     finger's peak pressure rises with the grip force (5, 10, 20, 40 N), and at every force the
     highest is under the index or the middle finger, as in Table 4."""
-    peaks = _peaks(_grips_at_table4_forces("default"))
+    peaks = _peaks(default_sweep)
     for finger in FINGERS:
         series = [peaks[f][finger] for f in sorted(peaks)]
         assert all(b > a for a, b in zip(series, series[1:])), (finger, series)
@@ -165,15 +170,15 @@ def test_grip_converges_in_few_newton_iterations(gripped):
 
 
 @pytest.mark.slow
-def test_default_mesh_grip_converges_without_cutbacks():
+def test_default_mesh_grip_converges_without_cutbacks(default_sweep):
     """On the default mesh the compressed palmar skin once held the Newton in limit cycles (385
-    iterations with cut-backs with a bare St Venant-Kirchhoff membrane); the tension-field skin
-    (docs/elements.md) converges in about as many iterations as the coarse mesh, every step
-    ending on its criteria, and the fingers on their Table 1 shares."""
-    req = SimulationRequest.model_validate({"grip_force_n": 30.0, "mesh": {"resolution": "default"}})
-    system = HandArmSystem(build_mesh(req.hand, req.handle, req.posture, "default"), req.parameters())
-    state = GripSolver(system, 30.0).run()
-    assert state.iterations <= 60, [(s.load_factor, s.iterations) for s in state.steps]
-    assert all(s.cutbacks == 0 and s.residual_norm <= GripSettings().force_tol_n for s in state.steps)
-    forces = state.contact.group_normal_force_n[system.finger_groups]
-    np.testing.assert_allclose(forces, ALPHA * 30.0, rtol=2e-3)
+    iterations with cut-backs at 30 N with a bare St Venant-Kirchhoff membrane); with the
+    tension-field skin (docs/elements.md) every grip of 5 to 40 N converges in about as many
+    iterations as the coarse mesh, every load step ending on its criteria without cut-backs,
+    and the fingers on their Table 1 shares."""
+    tol = GripSettings().force_tol_n
+    for force, g in default_sweep.items():
+        assert g.newton_iterations <= 60, (force, [(s.load_factor, s.iterations) for s in g.load_steps])
+        assert all(s.cutbacks == 0 and s.residual_norm <= tol for s in g.load_steps), (force, g.load_steps)
+        forces = [g.fingers[f].contact_force_n for f in FINGERS]
+        np.testing.assert_allclose(forces, ALPHA * force, rtol=2e-3)
