@@ -57,12 +57,16 @@ class Variable(_Strict):
     parameters: list[str] = Field(min_length=1)
     bounds: tuple[float, float] = Field(description="lower and upper factor, 0 < lower <= 1 <= upper")
     rationale: str = Field(min_length=1, description="why these bounds are physically reasonable")
+    start: float = Field(1.0, description="factor the fit starts from (within the bounds; "
+                                          "a local optimiser ends near where it starts)")
 
     @model_validator(mode="after")
     def _bounds(self) -> "Variable":
         lo, hi = self.bounds
         if not 0 < lo <= 1 <= hi or lo == hi:
             raise ValueError(f"bounds {list(self.bounds)} must satisfy 0 < lower <= 1 <= upper, lower < upper")
+        if not lo <= self.start <= hi:
+            raise ValueError(f"start {self.start} must lie within the bounds {list(self.bounds)}")
         return self
 
 
@@ -221,8 +225,8 @@ class Calibration:
         return out
 
     def start(self) -> np.ndarray:
-        """The base set (every factor 1) in [0, 1] coordinates."""
-        return np.array([np.log(1.0 / v.bounds[0]) / np.log(v.bounds[1] / v.bounds[0])
+        """Each variable's ``start`` factor (1, the base set, unless given) in [0, 1] coordinates."""
+        return np.array([np.log(v.start / v.bounds[0]) / np.log(v.bounds[1] / v.bounds[0])
                          for v in self.config.variables.values()])
 
     def residual_vector(self, pred: Predictions) -> np.ndarray:
@@ -326,7 +330,7 @@ def report_markdown(report: dict) -> str:
              f"forward evaluations in {report['elapsed_s']:.0f} s; optimiser: {report['optimizer']['message']}", "",
              "| variable | parameters | bounds (factor) | start | result | why these bounds |", "|---|---|---|---|---|---|"]
     for name, var in cfg.variables.items():
-        lines.append(f"| {name} | {', '.join(var.parameters)} | {var.bounds[0]:g} to {var.bounds[1]:g} | 1 | "
+        lines.append(f"| {name} | {', '.join(var.parameters)} | {var.bounds[0]:g} to {var.bounds[1]:g} | {var.start:g} | "
                      f"{report['result']['factors'][name]:.4g} | {var.rationale} |")
     lines += ["", "| target | data | start | result |", "|---|---|---|---|"]
     start, result = report["start"]["predictions"] or {}, report["result"]["predictions"]

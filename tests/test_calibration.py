@@ -199,3 +199,19 @@ def test_the_evaluation_budget_is_kept():
     cal = Calibration(cfg, closed_form(), log=lambda s: None)
     report = cal.run()
     assert len(cal.evaluations) == 3 and "max_evaluations" in report["optimizer"]["message"]
+
+
+def test_fit_starts_from_the_given_factor():
+    """A variable's ``start`` is where the first evaluation is made (and the report's start);
+    one outside the bounds is refused, naming it."""
+    cfg = config(max_evaluations=40, pressure_targets=[],
+                 variables={"hand_stiffness": {"parameters": ["hand_tissue_c10_kpa", "hand_tissue_c01_kpa"],
+                                               "bounds": [0.25, 8], "start": 4.0, "rationale": "test"}},
+                 resonance_targets=[{"grip_force_n": 30, "frequency_hz": 25.0, "points": ["wrist"]}])
+    cal = Calibration(cfg, closed_form(), log=lambda s: None)
+    report = cal.run()
+    assert report["start"]["factors"]["hand_stiffness"] == pytest.approx(4.0)
+    assert report["result"]["factors"]["hand_stiffness"] == pytest.approx(6.25, rel=1e-3)
+    assert "| 0.25 to 8 | 4 |" in report_markdown(report)
+    with pytest.raises(ValidationError, match="start 9.0 must lie within the bounds"):
+        config(variables={"x": {"parameters": ["skin_e_mpa"], "bounds": [0.5, 2], "start": 9.0, "rationale": "r"}})
