@@ -9,7 +9,8 @@ What is written (``/work/shared/CALCULIX.md`` has the facts this rests on; ``doc
 the choices and pitfalls):
 
 * tissue: C3D10 elements, one ELSET per region of ``TISSUE_REGIONS``, ``*HYPERELASTIC,
-  MOONEY-RIVLIN`` with C10, C01 in Pa and D1 in 1/Pa (Eq. (1), MODEL.md 2), densities;
+  MOONEY-RIVLIN`` with C10, C01 in Pa and D1 in 1/Pa (Eq. (1), MODEL.md 2), or ``POLYNOMIAL,
+  N=2`` where the set gives a C20 term, densities;
 * skin: S6 shells on ``HandArmMesh.skin_tris`` (the same nodes as the tissue faces, midsurface
   on the tissue surface), linear elastic, thickness ``skin_thickness_mm``;
 * bones: ``*RIGID BODY, NSET=<tied nodes and joint points>, REF NODE, ROT NODE``, the reference
