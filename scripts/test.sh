@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Run the whole test suite, slow tests included, on a fresh machine: sets up .venv, installs
 # Debian's calculix-ccx when `ccx` is missing (the solver's cross-check tests run it), starts a
-# local Redis on 127.0.0.1:6379 when none answers (and stops it afterwards), then runs pytest.
+# local Redis on 127.0.0.1:6379 when none answers (and stops it afterwards), then runs pytest
+# (printing the 15 slowest tests, so that a CI log shows where the suite's time goes).
 # Extra arguments go to pytest (e.g. scripts/test.sh -m "not slow" -x).
 set -euo pipefail
 source "$(dirname "${BASH_SOURCE[0]}")/setup.sh"
@@ -26,6 +27,6 @@ cleanup() { if [ -n "$started_redis" ]; then redis-cli -h 127.0.0.1 -p 6379 shut
 trap cleanup EXIT
 
 status=0
-.venv/bin/python -m pytest -ra "$@" || status=$?
+.venv/bin/python -m pytest -ra --durations=15 "$@" || status=$?
 if [ "$status" -eq 5 ]; then echo "test: pytest collected no tests" >&2; fi
 exit "$status"
