@@ -21,11 +21,12 @@ pytestmark = [pytest.mark.slow,
 
 
 @pytest.mark.xfail(strict=True, reason="measured 2026-12-13 (model 0.3.0): ccx reports 19.7 N of finger "
-                   "contact force under havsim's 30 N moments (-34 %); the deck differs in skin (S6 shells "
-                   "with bending stiffness, carrying compression, against tension-field membranes), moment "
-                   "direction (fixed global axes against the joint's conservative load), a 20 % residual "
-                   "handle shrink, and no self-contact; not in the friction path: with friction 2 (no "
-                   "sliding) ccx still reports 35 % less; docs/calculix.md")
+                   "contact force under havsim's 30 N moments (-34 %). Not the friction path (with friction 2, "
+                   "no sliding, still 35 % less) and, by a run stopped at 82.5 % of the load, not the skin's "
+                   "stiffness (E at a tenth in both: about 19 N per unit moment). Left: the deck's joint truss, "
+                   "whose hinge lock tilts a joint at finite flexion, the moment direction (fixed axes against "
+                   "the joint's conservative load), a 20 % residual handle shrink, and no self-contact; "
+                   "docs/calculix.md")
 def test_ccx_agrees_with_havsim_on_the_coarse_grip(tmp_path):
     request = SimulationRequest.model_validate({"grip_force_n": 30, "mesh": {"resolution": "coarse"}})
     grip = pipeline.run(request).result.grip
