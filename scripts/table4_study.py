@@ -8,7 +8,7 @@ Each variant is a JSON object of parameter overrides. For each, the grips at Tab
 the script prints a Markdown table: the point peaks per finger at each force, the mean absolute
 percentage error against the measurements over the 16 cells and over the held-out 20 N row, the
 exponent b of a power law p ~ F^b through the 5 and 40 N peaks of each finger (measured: 0.8 for
-the index finger), the peak log strain of the hand tissue at 40 N and the grip's wall time.
+the index finger), the peak log strain of the hand tissue at 40 N and the wall time of the four grips.
 """
 
 from __future__ import annotations
@@ -32,16 +32,16 @@ from solver.request import SimulationRequest  # noqa: E402
 
 def run_variant(pset: str, resolution: str, overrides: dict[str, float]) -> dict:
     """Peaks (kPa, index/middle/ring/little) per Table 4 force, MAPEs, exponents, strain, time."""
-    peaks, strain, start = {}, 0.0, time.perf_counter()
+    peaks, strain, start = {}, {}, time.perf_counter()
     for force in FORCES_N:
         request = SimulationRequest.model_validate(grip_body(force, pset, resolution, overrides))
         result = pipeline.run(request).result
         peaks[force] = peaks_kpa(result)
-        strain = result.grip.peak_log_strain["hand_tissue"]
+        strain[force] = result.grip.peak_log_strain["hand_tissue"]
     exponent = np.log(peaks[40] / peaks[5]) / np.log(40 / 5)
     return {"overrides": overrides, "peaks_kpa": {f: p.round(1).tolist() for f, p in peaks.items()},
             "mape_percent": mape(peaks, FORCES_N), "mape_held_out_percent": mape(peaks, [HELD_OUT_N]),
-            "exponent": exponent.round(3).tolist(), "hand_tissue_log_strain_40n": strain,
+            "exponent": exponent.round(3).tolist(), "hand_tissue_log_strain_40n": strain[40],
             "seconds": time.perf_counter() - start}
 
 
