@@ -423,6 +423,20 @@ class CylinderContact:
             np.maximum.at(vals, cell, ps)
         return theta_c, y_c, 1e-3 * vals.reshape(n_y, n_theta)
 
+    def group_force(self, result: ContactResult) -> NDArray[np.float64]:
+        """Per skin group (n_groups, 3), N: the resultant ``sum_q (p n + t_T) dA`` of the
+        tractions the handle exerts on the group's skin, pressure and friction.
+
+        Where a patch wraps round the handle its normals spread, so ``|F|`` is less than the
+        scalar ``group_normal_force_n``. ``F`` is what ccx's ``*CONTACT PRINT ... CF`` prints as
+        a slave surface's total force, the like-for-like quantity of the cross-check
+        (docs/calculix.md).
+        """
+        traction = result.pressure_pa[..., None] * result.normal + result.tangential_traction_pa
+        out = np.zeros((self.n_groups, 3))
+        np.add.at(out, self.face_group, np.einsum("sqi,sq->si", traction, result.qp_area_m2))
+        return out
+
     def sensor_peak_pressure(self, result: ContactResult, diameter_m: float) -> NDArray[np.float64]:
         """Per skin group (n_groups,), Pa: the largest mean pressure over a disc of ``diameter_m``
         on that group's skin, as a pressure sensor of that size reads it.

@@ -1,41 +1,54 @@
 """Independent check: the exported coarse deck run in CalculiX (MODEL.md 7, issue 2 item 9).
 
-ccx solves the same physics with the grip moments havsim's force control found; its total
-finger contact force must agree within 5 % and its peak pressure within 15 % (CALCULIX.md: peak
-pressure moves with the penalty slope more than force does).
+ccx solves the same physics with the grip moments havsim's force control found; the fingers'
+contact forces must agree within 5 % and the peak pressure within 15 % (CALCULIX.md: peak
+pressure moves with the penalty slope more than force does). The force compared is each
+finger's resultant (pressure and friction), the quantity ccx prints: its CF "normal force" is
+that resultant projected on a mean normal shorter than 1, not the integral of the pressure
+(``solver.export.inp.read_contact``, docs/calculix.md).
 """
 
 from __future__ import annotations
 
 import shutil
 
+import numpy as np
 import pytest
 
 from solver import pipeline
 from solver.export.inp import read_contact, run_ccx
+from solver.grip import GripSettings, GripSolver
+from solver.handarm import SKIN_GROUPS
+from solver.mesh import build_mesh
+from solver.post import grip_result
 from solver.request import SimulationRequest
 from solver.result import FINGERS
+from solver.system import HandArmSystem
 
 pytestmark = [pytest.mark.slow,
               pytest.mark.skipif(shutil.which("ccx") is None, reason="Debian's calculix-ccx is not installed")]
 
 
-@pytest.mark.xfail(strict=True, reason="measured 2026-12-13 (model 0.3.0): ccx reports 19.7 N of finger "
-                   "contact force under havsim's 30 N moments (-34 %). Not the friction path (with friction 2, "
-                   "no sliding, still 35 % less) and, by a run stopped at 82.5 % of the load, not the skin's "
-                   "stiffness (E at a tenth in both: about 19 N per unit moment). Left: the deck's joint truss, "
-                   "whose hinge lock tilts a joint at finite flexion, the moment direction (fixed axes against "
-                   "the joint's conservative load), a 20 % residual handle shrink, and no self-contact; "
-                   "docs/calculix.md")
+@pytest.mark.xfail(strict=True, raises=AssertionError,
+                   reason="measured 2026-12-13 (model 0.3.0): under havsim's 30 N moments the four fingers' "
+                   "resultant contact forces sum to 25.0 N in ccx against 28.1 N in havsim (-11 %; "
+                   "index / middle / ring / little -9 / -13 / -13 / -7 %), on half the contact area, with peaks "
+                   "of 255 / 319 / 196 / 217 kPa against 161 / 163 / 116 / 145. Ruled out: friction and sliding "
+                   "(friction 2 in both), the hinge lock's tilt. Leading suspect: the skin (S6 shells that bend "
+                   "and carry compression in ccx, tension-field membranes in havsim); also no self-contact in "
+                   "the deck; docs/calculix.md")
 def test_ccx_agrees_with_havsim_on_the_coarse_grip(tmp_path):
     request = SimulationRequest.model_validate({"grip_force_n": 30, "mesh": {"resolution": "coarse"}})
-    grip = pipeline.run(request).result.grip
-    deck = pipeline.export_deck(request, grip)
-    run_ccx(deck, tmp_path)
+    system = HandArmSystem(build_mesh(request.hand, request.handle, request.posture, "coarse"),
+                           request.parameters())
+    state = GripSolver(system, request.grip_force_n).run()
+    grip = grip_result(system, state, request, GripSettings())
+    run_ccx(pipeline.export_deck(request, grip), tmp_path)
     ccx = read_contact(tmp_path)
-    ours = sum(grip.fingers[f].contact_force_n for f in FINGERS)
-    theirs = sum(ccx["group_normal_force_n"][f] for f in FINGERS)
-    assert theirs == pytest.approx(ours, rel=0.05)
+    ours = system.contact.group_force(state.contact)[[SKIN_GROUPS.index(f) for f in FINGERS]]
+    theirs = np.array([ccx["group_force_n"][f] for f in FINGERS])
+    total = np.linalg.norm(ours, axis=1).sum()
+    assert np.linalg.norm(theirs, axis=1).sum() == pytest.approx(total, rel=0.05)
     peak_ours = max(grip.fingers[f].max_pressure_kpa for f in FINGERS)
     peak_theirs = max(ccx["group_max_pressure_kpa"][f] for f in FINGERS)
     assert peak_theirs == pytest.approx(peak_ours, rel=0.15)

@@ -92,6 +92,25 @@ def test_kernel_integrates_penalty_overlap_exactly() -> None:
     assert 1e3 * pmax.max() == pytest.approx(eps * d, rel=1e-3)
 
 
+def test_group_force_is_the_resultant_of_the_tractions() -> None:
+    """The same sheet: each half carries F_z / 2 and, the pressure leaning outwards, F_x =
+    +-eps L d^2 / 2 (the integral of eps (R - r) x / r over 0 < x < xc), so |F| of a half is
+    less than its scalar sum of p dA; the groups' resultants sum to the nodal forces."""
+    d, length, eps = 1e-3, 0.03, 3e8
+    xc = np.sqrt(R**2 - (R - d)**2)
+    nodes, faces = sheet(np.linspace(-xc, xc, 25), np.linspace(-length / 2, length / 2, 13))
+    groups = (nodes[faces[:, 0], 0] > 0).astype(int)
+    c = CylinderContact(nodes, faces, groups, 2, handle_above(d, length), eps, 0.0)
+    res = c.evaluate(np.zeros_like(nodes))
+    F = c.group_force(res)
+    fx = eps * length * d**2 / 2
+    np.testing.assert_allclose(F[:, 0], [-fx, fx], rtol=1e-9)
+    np.testing.assert_allclose(F[:, 2], res.force[2::3].sum() / 2, rtol=1e-9)
+    assert np.all(np.linalg.norm(F, axis=1) < res.group_normal_force_n)
+    np.testing.assert_allclose(F.sum(axis=0), res.force.reshape(-1, 3).sum(axis=0), rtol=1e-12,
+                               atol=1e-12 * abs(F).max())
+
+
 def test_pressure_map_cells_finer_than_faces() -> None:
     """Coarse faces (5 mm) under a fine map (1.75 x 1 mm cells): the map follows the exact
     field p = eps (R - sqrt(x^2 + h^2)) at x = h tan(theta + 90 deg), its peak is eps d."""
@@ -271,6 +290,7 @@ def test_friction_sticks_below_and_slides_at_mu_n() -> None:
     f_slip, rl = drag(2 * mu * p.max() / eps_t)
     assert not rl.stick.any() and rl.active.sum() == r0.active.sum()
     assert -f_slip == pytest.approx(mu * rl.group_normal_force_n[0], rel=1e-10)
+    assert c.group_force(rl)[0, 1] == pytest.approx(f_slip, rel=1e-12)
     assert rl.group_normal_force_n[0] == pytest.approx(normal_force, rel=1e-12)
     c.commit(drag(0.5 * small)[1])
     f_two, _ = drag(small)

@@ -588,11 +588,18 @@ def read_contact(workdir: str | os.PathLike) -> dict:
     From ccx's ``*CONTACT PRINT ... CF`` statistics (one per skin group, in .dat) and its nodal
     contact pressure CPRESS (``*CONTACT FILE``, .frd). Returns (SI unless the key says):
 
-    * ``total_normal_force_n``: sum over the skin groups of ccx's normal contact force (the
-      integral of the contact pressure over the contact area, compression positive);
+    * ``group_force_n``: per skin group (``SKIN_GROUPS`` names present in the deck), the (3,)
+      resultant force the handle exerts on it, pressure and friction (CF's total force); the
+      like-for-like quantity of ``CylinderContact.group_force``;
+    * ``group_normal_force_n``, ``group_shear_force_n``: CF's "normal force" (compression
+      positive) and "shear force" of a group: that resultant split along the group's mean
+      normal, the area average of its unit normals. On a patch that wraps round the handle the
+      mean normal is shorter than 1 and the normal part reads less than the integral of the
+      pressure, the rest showing as shear (havsim's coarse 30 N grip read this way: 5 to 36 %
+      less per finger). Not havsim's ``contact_force_n`` (docs/calculix.md);
+    * ``total_normal_force_n``: the sum of ``group_normal_force_n``;
     * ``max_pressure_kpa``: the largest nodal contact pressure on any skin node;
-    * ``group_normal_force_n``, ``group_shear_force_n``, ``group_contact_area_m2``,
-      ``group_max_pressure_kpa``: per skin group (``SKIN_GROUPS`` names present in the deck);
+    * ``group_contact_area_m2``, ``group_max_pressure_kpa``: per skin group;
     * ``contact_force_n`` (3,) and ``contact_moment_n_m`` (3,): resultant force that the handle
       exerts on the hand (pressure and friction) and its moment about the model origin;
     * ``handle_reaction_force_n`` (3,): the sum of the reactions on the prescribed handle nodes,
@@ -617,7 +624,7 @@ def read_contact(workdir: str | os.PathLike) -> dict:
     ids, vals = _frd_block(frd, "CONTACT")
     pressure = np.zeros(max(int(ids.max()), max(int(sets[g].max()) for g in groups)) + 1)
     pressure[ids] = vals[:, 3]                       # COPEN CSLIP1 CSLIP2 CPRESS CSHEAR1 CSHEAR2
-    out: dict = {"group_normal_force_n": {}, "group_shear_force_n": {},
+    out: dict = {"group_force_n": {}, "group_normal_force_n": {}, "group_shear_force_n": {},
                  "group_contact_area_m2": {}, "group_max_pressure_kpa": {}}
     force, moment = np.zeros(3), np.zeros(3)
     for g in groups:
@@ -630,6 +637,7 @@ def read_contact(workdir: str | os.PathLike) -> dict:
         force += fm[:3]
         moment += fm[3:]
         name = label.lower()
+        out["group_force_n"][name] = fm[:3]
         out["group_normal_force_n"][name] = 0.0 if area == 0 else -normal
         out["group_shear_force_n"][name] = 0.0 if area == 0 else shear
         out["group_contact_area_m2"][name] = area
