@@ -1069,6 +1069,21 @@ components:
             type: number
           type: object
           title: Convergence Criteria
+        contact_converged:
+          type: boolean
+          title: Contact Converged
+          description: The contact constraint met convergence_criteria.augment_tol_relative; when false,
+            point pressures are not converged (docs/grip.md)
+        augmentation_change_relative:
+          type: number
+          title: Augmentation Change Relative
+          description: Largest change the next augmented-Lagrangian update would make to a contact pressure,
+            over the peak pressure
+        contact_penetration_um:
+          type: number
+          title: Contact Penetration Um
+          description: Largest penetration of the skin into the handle at the reported state (what the
+            contact penalty leaves)
       additionalProperties: false
       type: object
       required:
@@ -1082,6 +1097,9 @@ components:
       - newton_iterations
       - load_steps
       - convergence_criteria
+      - contact_converged
+      - augmentation_change_relative
+      - contact_penetration_um
       title: GripResult
     HandSize:
       properties:

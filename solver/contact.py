@@ -351,9 +351,14 @@ class CylinderContact:
         self.t_old = result.tangential_traction_pa.copy()
         self.x_old = result.qp_points_m.copy()
 
+    def multiplier_change(self, result: ContactResult) -> float:
+        """Largest change (Pa) the next Uzawa update would make to a multiplier at ``result``:
+        zero where the constraint is met exactly (no penetration where the handle presses)."""
+        return float(np.max(np.abs(result.pressure_pa - self.multipliers), initial=0.0))
+
     def augment(self, result: ContactResult) -> float:
         """Uzawa update ``lambda <- max(0, lambda - eps_n g)``; returns max change (Pa)."""
-        change = float(np.max(np.abs(result.pressure_pa - self.multipliers), initial=0.0))
+        change = self.multiplier_change(result)
         self.multipliers = result.pressure_pa.copy()
         return change
 

@@ -88,6 +88,7 @@ class GripState:
     evaluation: Evaluation
     steps: list[StepRecord] = field(default_factory=list)
     iterations: int = 0
+    augmentation_change_relative: float = 1.0   # next Uzawa update's largest change / peak pressure
 
     @property
     def contact(self):
@@ -248,7 +249,9 @@ class GripSolver:
                                stage="grip", load_factor=lam)
 
     def run(self) -> GripState:
-        """Load steps with cut-back, then augmented-Lagrangian updates at full load."""
+        """Load steps with cut-back, then augmented-Lagrangian updates at full load until the
+        next would change no multiplier by more than ``augment_tol_relative`` of the peak
+        pressure, at most ``augmentations``; the state records where that ended."""
         sys, s = self.system, self.settings
         u = np.zeros((sys.n_nodes, 3))
         scales = np.zeros(4)
@@ -278,12 +281,14 @@ class GripSolver:
             self.progress(lam_done * 0.8)
         for k in range(s.augmentations):
             peak = float(ev.contact.group_max_pressure_pa.max())
-            change = sys.contact.augment(ev.contact)
-            if change <= s.augment_tol_relative * peak:
+            change = sys.contact.augment(ev.contact) / peak
+            if change <= s.augment_tol_relative:
                 break
             u, scales, ev, its = self._newton(u, scales, 1.0)
             sys.contact.commit(ev.contact)
             total += its
             steps.append(StepRecord(1.0, its, float(np.abs(sys.residual(ev, scales)).max()), 0))
             self.progress(0.8 + 0.2 * (k + 1) / s.augmentations)
-        return GripState(u, scales, ev, steps, total)
+        else:
+            change = sys.contact.multiplier_change(ev.contact) / float(ev.contact.group_max_pressure_pa.max())
+        return GripState(u, scales, ev, steps, total, change)

@@ -52,6 +52,9 @@ def grip_result(system: HandArmSystem, state: GripState, request: SimulationRequ
                             cutbacks=s.cutbacks) for s in state.steps],
         convergence_criteria={"force_tol_n": settings.force_tol_n, "grip_tol_relative": settings.grip_tol,
                               "disp_tol_m": settings.disp_tol_m, "augment_tol_relative": settings.augment_tol_relative},
+        contact_converged=state.augmentation_change_relative <= settings.augment_tol_relative,
+        augmentation_change_relative=state.augmentation_change_relative,
+        contact_penetration_um=1e6 * max(0.0, -float(np.min(c.gap_m[c.active], initial=0.0))),
     )
 
 

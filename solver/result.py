@@ -64,6 +64,13 @@ class GripResult(_Doc):
     newton_iterations: int
     load_steps: list[StepLog]
     convergence_criteria: dict[str, float]
+    contact_converged: bool = Field(description="The contact constraint met convergence_criteria."
+                                    "augment_tol_relative; when false, point pressures are not converged "
+                                    "(docs/grip.md)")
+    augmentation_change_relative: float = Field(description="Largest change the next augmented-Lagrangian "
+                                                "update would make to a contact pressure, over the peak pressure")
+    contact_penetration_um: float = Field(description="Largest penetration of the skin into the handle at the "
+                                          "reported state (what the contact penalty leaves)")
 
 
 class PointTransmissibility(_Doc):

@@ -33,10 +33,10 @@ pytestmark = [pytest.mark.slow,
                    reason="measured 2026-12-13 (model 0.3.0): under havsim's 30 N moments the four fingers' "
                    "resultant contact forces sum to 25.0 N in ccx against 28.1 N in havsim (-11 %; "
                    "index / middle / ring / little -9 / -13 / -13 / -7 %), on half the contact area, with peaks "
-                   "of 255 / 319 / 196 / 217 kPa against 161 / 163 / 116 / 145. Ruled out: friction and sliding "
-                   "(friction 2 in both), the hinge lock's tilt. Leading suspect: the skin (S6 shells that bend "
-                   "and carry compression in ccx, tension-field membranes in havsim); also no self-contact in "
-                   "the deck; docs/calculix.md")
+                   "of 255 / 319 / 196 / 217 kPa against 161 / 163 / 116 / 145 (havsim's contact constraint is not "
+                   "converged: near-exact, its peaks reach 282 / 240 / 242 / 234). Ruled out: friction and "
+                   "sliding, the hinge lock's tilt, self-contact, the skin's bending. Not yet separated: the "
+                   "skin's compression (S6 carries it, the tension-field membrane does not); docs/calculix.md")
 def test_ccx_agrees_with_havsim_on_the_coarse_grip(tmp_path):
     request = SimulationRequest.model_validate({"grip_force_n": 30, "mesh": {"resolution": "coarse"}})
     system = HandArmSystem(build_mesh(request.hand, request.handle, request.posture, "coarse"),

@@ -7,6 +7,7 @@ import pytest
 
 from solver import pipeline
 from solver.grip import ALPHA, GripSettings, GripSolver
+from solver.post import grip_result
 from solver.handarm import SKIN_GROUPS
 from solver.request import SimulationRequest
 from solver.result import FINGERS, GripResult
@@ -74,6 +75,24 @@ def test_contact_only_on_hand_and_pressure_positive(gripped):
     for f in FINGERS:
         assert c.group_max_pressure_pa[SKIN_GROUPS.index(f)] > 1e3
     assert c.group_normal_force_n[SKIN_GROUPS.index("arm")] == 0.0
+
+
+def test_contact_convergence_is_reported_as_found(gripped):
+    """The Uzawa updates stop at ``GripSettings.augmentations`` whether or not the multipliers
+    have settled; the state keeps the change the next update would make and the result says
+    whether it meets ``augment_tol_relative`` and how deep the skin still sinks into the handle,
+    on the same gap as the pressure law p = lambda - eps_n g (docs/grip.md)."""
+    system, state = gripped
+    c = state.contact
+    assert state.augmentation_change_relative == pytest.approx(
+        system.contact.multiplier_change(c) / c.group_max_pressure_pa.max(), rel=1e-12)
+    g = grip_result(system, state, _request(30.0), GripSettings())
+    assert g.contact_converged == (g.augmentation_change_relative <= g.convergence_criteria["augment_tol_relative"])
+    deepest = np.unravel_index(np.argmin(np.where(c.active, c.gap_m, np.inf)), c.gap_m.shape)
+    assert g.contact_penetration_um == pytest.approx(-1e6 * c.gap_m[deepest])
+    assert 0.0 < g.contact_penetration_um < 500.0
+    assert c.pressure_pa[deepest] == pytest.approx(system.contact.multipliers[deepest]
+                                                   - system.contact.eps_n * c.gap_m[deepest], rel=1e-12)
 
 
 def test_result_document_reports_the_grip():
