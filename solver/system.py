@@ -25,7 +25,7 @@ from solver.contact import CylinderContact, SelfContact
 from solver.errors import InvalidModelError
 from solver.handarm import BONES, SKIN_GROUPS, TISSUE_REGIONS, HandArmMesh
 from solver.joints import Joints, ground_springs, springs_from_parameters
-from solver.materials import MooneyRivlin, WrinklingMembrane
+from solver.materials import LinearElasticMembrane, MooneyRivlin, WrinklingMembrane
 from solver.parameters import Parameters
 from solver.result import FINGERS
 from solver.rigid import RigidBodies
@@ -71,7 +71,10 @@ class Evaluation:
 class HandArmSystem:
     """Assembles the quasi-static hand-arm model of MODEL.md 1-4.1 from a mesh and parameters."""
 
-    def __init__(self, mesh: HandArmMesh, params: Parameters) -> None:
+    def __init__(self, mesh: HandArmMesh, params: Parameters, *, skin_wrinkles: bool = True) -> None:
+        """``skin_wrinkles=False`` gives the skin Table 2's plain linear-elastic membrane, which
+        carries compression as the CalculiX deck's shells do (the cross-check's like-for-like
+        model, docs/calculix.md); the default relaxes it to a tension field (docs/elements.md)."""
         self.mesh = mesh
         self.params = params
         n = len(mesh.nodes)
@@ -79,8 +82,9 @@ class HandArmSystem:
         tissues = [MooneyRivlin.from_parameters(*(getattr(params, f"{r}_{c}") for c in _TISSUE_FIELDS))
                    for r in TISSUE_REGIONS]
         self.solid = SolidAssembler(mesh.nodes, mesh.tets, tissues, mesh.tet_region)
-        self.skin = MembraneAssembler(mesh.nodes, mesh.skin_tris, WrinklingMembrane(
-            params.skin_e_mpa * 1e6, params.skin_nu, params.skin_thickness_mm * 1e-3))
+        skin = WrinklingMembrane if skin_wrinkles else LinearElasticMembrane
+        self.skin = MembraneAssembler(mesh.nodes, mesh.skin_tris, skin.from_parameters(
+            params.skin_e_mpa, params.skin_nu, params.skin_thickness_mm))
         self.bodies = RigidBodies.from_mesh(mesh)
         self.joints = Joints(mesh.joints, springs_from_parameters(mesh.joints, params), self.bodies)
         self.ground = ground_springs(n, mesh.ground_nodes, params.shoulder_ground_stiffness_n_per_m)

@@ -1,11 +1,15 @@
 """Independent check: the exported coarse deck run in CalculiX (MODEL.md 7, issue 2 item 9).
 
-ccx solves the same physics with the grip moments havsim's force control found; the fingers'
-contact forces must agree within 5 % and the peak pressure within 15 % (CALCULIX.md: peak
-pressure moves with the penalty slope more than force does). The force compared is each
-finger's resultant (pressure and friction), the quantity ccx prints: its CF "normal force" is
-that resultant projected on a mean normal shorter than 1, not the integral of the pressure
-(``solver.export.inp.read_contact``, docs/calculix.md).
+ccx solves the deck with the grip moments havsim's force control found; the fingers' contact
+forces must agree within 5 % and the peak pressure within 15 % (CALCULIX.md: peak pressure
+moves with the penalty slope more than force does). Like for like:
+
+* the model: havsim's skin here carries compression (``skin_wrinkles=False``), as the deck's
+  S6 shells do; with the shipped tension-field skin havsim's fingers press 11 % more than
+  ccx's under the same moments, with this skin 6 % (docs/calculix.md);
+* the measure: each finger's resultant contact force (pressure and friction), the quantity ccx
+  prints; its CF "normal force" is that resultant projected on a mean normal shorter than 1,
+  not the integral of the pressure (``solver.export.inp.read_contact``).
 """
 
 from __future__ import annotations
@@ -31,24 +35,24 @@ pytestmark = [pytest.mark.slow,
 
 @pytest.mark.xfail(strict=True, raises=AssertionError,
                    reason="measured 2026-12-13 (model 0.3.0): under havsim's 30 N moments the four fingers' "
-                   "resultant contact forces sum to 25.0 N in ccx against 28.1 N in havsim (-11 %; "
-                   "index / middle / ring / little -9 / -13 / -13 / -7 %), on half the contact area, with peaks "
-                   "of 255 / 319 / 196 / 217 kPa against 161 / 163 / 116 / 145 (havsim's contact constraint is not "
-                   "converged: near-exact, its peaks reach 282 / 240 / 242 / 234). Ruled out: friction and "
-                   "sliding, the hinge lock's tilt, self-contact, the skin's bending. Not yet separated: the "
-                   "skin's compression (S6 carries it, the tension-field membrane does not); docs/calculix.md")
+                   "resultant contact forces sum to 27.1 N in ccx against 28.8 N in havsim (-5.8 %; index / "
+                   "middle / ring / little -4.5 / -9.9 / -5.8 / +1.5 %), with peaks of 268 / 342 / 204 / 224 kPa "
+                   "against 160 / 165 / 112 / 156 (havsim's contact constraint is not converged, docs/grip.md). "
+                   "Ruled out: friction and sliding, the hinge lock's tilt, self-contact, the skin's bending. Left: "
+                   "the contact enforcement (ccx's plain penalty against havsim's augmented one; a havsim grip "
+                   "without augmentation gave moments under which ccx diverged at 67.5 % of the load); "
+                   "docs/calculix.md")
 def test_ccx_agrees_with_havsim_on_the_coarse_grip(tmp_path):
     request = SimulationRequest.model_validate({"grip_force_n": 30, "mesh": {"resolution": "coarse"}})
     system = HandArmSystem(build_mesh(request.hand, request.handle, request.posture, "coarse"),
-                           request.parameters())
+                           request.parameters(), skin_wrinkles=False)
     state = GripSolver(system, request.grip_force_n).run()
     grip = grip_result(system, state, request, GripSettings())
     run_ccx(pipeline.export_deck(request, grip), tmp_path)
     ccx = read_contact(tmp_path)
-    ours = system.contact.group_force(state.contact)[[SKIN_GROUPS.index(f) for f in FINGERS]]
-    theirs = np.array([ccx["group_force_n"][f] for f in FINGERS])
-    total = np.linalg.norm(ours, axis=1).sum()
-    assert np.linalg.norm(theirs, axis=1).sum() == pytest.approx(total, rel=0.05)
+    ours = np.linalg.norm(system.contact.group_force(state.contact)[[SKIN_GROUPS.index(f) for f in FINGERS]], axis=1)
+    theirs = np.linalg.norm([ccx["group_force_n"][f] for f in FINGERS], axis=1)
+    assert theirs.sum() == pytest.approx(ours.sum(), rel=0.05)
     peak_ours = max(grip.fingers[f].max_pressure_kpa for f in FINGERS)
     peak_theirs = max(ccx["group_max_pressure_kpa"][f] for f in FINGERS)
     assert peak_theirs == pytest.approx(peak_ours, rel=0.15)
