@@ -1,7 +1,7 @@
 """Table 4 for one parameter set under several overrides: how one parameter moves the pressures.
 
     .venv/bin/python scripts/table4_study.py --parameter-set havsim2026_pressure --resolution coarse \
-        --variant '{}' --variant '{"hand_tissue_c20_kpa": 50}' [--out docs/data/NAME.json]
+        --variant '{}' --variant '{"hand_tissue_c20_kpa": 50}' [--augmentations N] [--out docs/data/NAME.json]
 
 Each variant is a JSON object of parameter overrides. For each, the grips at Table 4's forces
 (5, 10, 20, 40 N) run through ``solver.pipeline.run`` (as ``scripts/validate.py`` runs them) and
@@ -27,15 +27,17 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from validate import FORCES_N, HELD_OUT_N, grip_body, mape, peaks_kpa  # noqa: E402
 
 from solver import MODEL_VERSION, pipeline  # noqa: E402
+from solver.grip import GripSettings  # noqa: E402
 from solver.request import SimulationRequest  # noqa: E402
 
 
-def run_variant(pset: str, resolution: str, overrides: dict[str, float]) -> dict:
+def run_variant(pset: str, resolution: str, overrides: dict[str, float],
+                settings: GripSettings = GripSettings()) -> dict:
     """Peaks (kPa, index/middle/ring/little) per Table 4 force, MAPEs, exponents, strain, time."""
     peaks, strain, start = {}, {}, time.perf_counter()
     for force in FORCES_N:
         request = SimulationRequest.model_validate(grip_body(force, pset, resolution, overrides))
-        result = pipeline.run(request).result
+        result = pipeline.run(request, settings=settings).result
         peaks[force] = peaks_kpa(result)
         strain[force] = result.grip.peak_log_strain["hand_tissue"]
     exponent = np.log(peaks[40] / peaks[5]) / np.log(40 / 5)
@@ -64,17 +66,24 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--resolution", default="coarse")
     ap.add_argument("--variant", action="append", type=json.loads, required=True,
                     help="parameter overrides as a JSON object; repeat for each variant")
+    ap.add_argument("--augmentations", type=int,
+                    help="make exactly this many augmented-Lagrangian updates in every grip "
+                         "(default: the grip's own, at most 4 to its tolerance; docs/grip.md)")
     ap.add_argument("--out", type=Path, help="also write the rows as JSON here")
     args = ap.parse_args(argv)
+    settings = GripSettings() if args.augmentations is None else \
+        GripSettings(augmentations=args.augmentations, augment_tol_relative=0.0)
     rows = []
     for overrides in args.variant:
-        rows.append(run_variant(args.parameter_set, args.resolution, overrides))
+        rows.append(run_variant(args.parameter_set, args.resolution, overrides, settings))
         print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
-    print(f"Table 4 study: `{args.parameter_set}`, {args.resolution} mesh, model {MODEL_VERSION}\n")
+    print(f"Table 4 study: `{args.parameter_set}`, {args.resolution} mesh, model {MODEL_VERSION}, "
+          f"{settings.augmentations} augmentations\n")
     print(markdown(rows))
     if args.out:
         args.out.write_text(json.dumps({"parameter_set": args.parameter_set, "resolution": args.resolution,
-                                        "model_version": MODEL_VERSION, "rows": rows}, indent=1))
+                                        "model_version": MODEL_VERSION, "augmentations": settings.augmentations,
+                                        "rows": rows}, indent=1))
     return 0
 
 

@@ -58,18 +58,21 @@ def _noop(stage: str, fraction: float) -> None:
     return None
 
 
-def _grip(request: SimulationRequest, stage: _Run) -> tuple[HandArmSystem, GripState]:
+def _grip(request: SimulationRequest, stage: _Run,
+          settings: GripSettings = GripSettings()) -> tuple[HandArmSystem, GripState]:
     mesh = stage("mesh", lambda: build_mesh(request.hand, request.handle, request.posture, request.mesh.resolution))
     system = HandArmSystem(mesh, request.parameters())
-    solver = GripSolver(system, request.grip_force_n, GripSettings(), lambda f: stage.progress("grip", f))
+    solver = GripSolver(system, request.grip_force_n, settings, lambda f: stage.progress("grip", f))
     return system, stage("grip", solver.run)
 
 
-def run(request: SimulationRequest, progress: Progress | None = None) -> Outcome:
-    """Run every analysis the request asks for and return the result document and artifacts."""
+def run(request: SimulationRequest, progress: Progress | None = None,
+        settings: GripSettings = GripSettings()) -> Outcome:
+    """Run every analysis the request asks for and return the result document and artifacts
+    (``settings``: the grip's numerics, for studies of them; the service uses the defaults)."""
     stage = _Run(progress or _noop)
-    system, state = _grip(request, stage)
-    grip = stage("post", lambda: grip_result(system, state, request, GripSettings()))
+    system, state = _grip(request, stage, settings)
+    grip = stage("post", lambda: grip_result(system, state, request, settings))
     harmonic = None
     if "harmonic" in request.analyses:
         harmonic = stage("harmonic", lambda: harmonic_result(system, state, request.harmonic,
