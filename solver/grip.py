@@ -30,7 +30,7 @@ reused across all iterations (``solver.linalg.Refactorizer``).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
@@ -86,9 +86,10 @@ class GripState:
     u: NDArray[np.float64]                 # (n, 3) nodal displacements
     scales: NDArray[np.float64]            # (4,) finger moment scales, N m per unit ratio
     evaluation: Evaluation
-    steps: list[StepRecord] = field(default_factory=list)
-    iterations: int = 0
-    augmentation_change_relative: float = 1.0   # next Uzawa update's largest change / peak pressure
+    settings: GripSettings                 # what the state was solved to (the result reports them)
+    steps: list[StepRecord]
+    iterations: int
+    augmentation_change_relative: float    # next Uzawa update's largest change / peak pressure
 
     @property
     def contact(self):
@@ -291,4 +292,4 @@ class GripSolver:
             self.progress(0.8 + 0.2 * (k + 1) / s.augmentations)
         else:
             change = sys.contact.multiplier_change(ev.contact) / float(ev.contact.group_max_pressure_pa.max())
-        return GripState(u, scales, ev, steps, total, change)
+        return GripState(u, scales, ev, s, steps, total, change)

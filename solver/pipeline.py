@@ -72,7 +72,7 @@ def run(request: SimulationRequest, progress: Progress | None = None,
     (``settings``: the grip's numerics, for studies of them; the service uses the defaults)."""
     stage = _Run(progress or _noop)
     system, state = _grip(request, stage, settings)
-    grip = stage("post", lambda: grip_result(system, state, request, settings))
+    grip = stage("post", lambda: grip_result(system, state, request))
     harmonic = None
     if "harmonic" in request.analyses:
         harmonic = stage("harmonic", lambda: harmonic_result(system, state, request.harmonic,
@@ -99,7 +99,7 @@ def export_deck(request: SimulationRequest, grip: GripResult | None, progress: P
     stage = _Run(progress or _noop)
     if grip is None:
         system, state = _grip(request, stage)
-        grip = grip_result(system, state, request, GripSettings())
+        grip = grip_result(system, state, request)
         mesh, params, penalty = system.mesh, system.params, system.penalty_pa_per_m
     else:
         mesh = stage("mesh", lambda: build_mesh(request.hand, request.handle, request.posture,

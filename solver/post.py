@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from solver.export.vtu import write_vtu
-from solver.grip import GripSettings, GripState
+from solver.grip import GripState
 from solver.handarm import SKIN_GROUPS, TISSUE_REGIONS
 from solver.request import SimulationRequest
 from solver.result import CONTACT_GROUPS, FINGERS, FingerContact, GripResult, JointMoments, PressureMap, StepLog
@@ -15,11 +15,11 @@ PRESSURE_MAP_SHAPE = (72, 60)
 """Cells of the unrolled handle pressure map: (theta, y)."""
 
 
-def grip_result(system: HandArmSystem, state: GripState, request: SimulationRequest,
-                settings: GripSettings) -> GripResult:
+def grip_result(system: HandArmSystem, state: GripState, request: SimulationRequest) -> GripResult:
     """The ``grip`` block: per-digit contact, the handle pressure map, strains, convergence."""
     c = state.contact
     sensor_pa = system.contact.sensor_peak_pressure(c, 1e-3 * request.pressure_sensor_diameter_mm)
+    settings = state.settings
     fingers: dict[str, FingerContact] = {}
     for name in CONTACT_GROUPS:
         gid = SKIN_GROUPS.index(name)

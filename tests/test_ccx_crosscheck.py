@@ -21,7 +21,7 @@ import pytest
 
 from solver import pipeline
 from solver.export.inp import read_contact, run_ccx
-from solver.grip import GripSettings, GripSolver
+from solver.grip import GripSolver
 from solver.handarm import SKIN_GROUPS
 from solver.mesh import build_mesh
 from solver.post import grip_result
@@ -47,7 +47,7 @@ def test_ccx_agrees_with_havsim_on_the_coarse_grip(tmp_path):
     system = HandArmSystem(build_mesh(request.hand, request.handle, request.posture, "coarse"),
                            request.parameters(), skin_wrinkles=False)
     state = GripSolver(system, request.grip_force_n).run()
-    grip = grip_result(system, state, request, GripSettings())
+    grip = grip_result(system, state, request)
     run_ccx(pipeline.export_deck(request, grip), tmp_path)
     ccx = read_contact(tmp_path)
     ours = np.linalg.norm(system.contact.group_force(state.contact)[[SKIN_GROUPS.index(f) for f in FINGERS]], axis=1)

@@ -86,7 +86,7 @@ def test_contact_convergence_is_reported_as_found(gripped):
     c = state.contact
     assert state.augmentation_change_relative == pytest.approx(
         system.contact.multiplier_change(c) / c.group_max_pressure_pa.max(), rel=1e-12)
-    g = grip_result(system, state, _request(30.0), GripSettings())
+    g = grip_result(system, state, _request(30.0))
     assert g.contact_converged == (g.augmentation_change_relative <= g.convergence_criteria["augment_tol_relative"])
     deepest = np.unravel_index(np.argmin(np.where(c.active, c.gap_m, np.inf)), c.gap_m.shape)
     assert g.contact_penetration_um == pytest.approx(-1e6 * c.gap_m[deepest])
