@@ -1003,8 +1003,8 @@ components:
         max_pressure_kpa:
           type: number
           title: Max Pressure Kpa
-          description: Largest contact pressure at a point of the skin; it follows the mesh where the
-            pressure peaks sharply
+          description: Largest contact pressure of a skin face (the pressure is constant over each face,
+            from its mean gap)
         sensor_peak_pressure_kpa:
           type: number
           title: Sensor Peak Pressure Kpa
@@ -1073,7 +1073,7 @@ components:
           type: boolean
           title: Contact Converged
           description: The contact constraint met convergence_criteria.augment_tol_relative; when false,
-            point pressures are not converged (docs/grip.md)
+            the pressures are not converged (docs/grip.md)
         augmentation_change_relative:
           type: number
           title: Augmentation Change Relative
@@ -1082,8 +1082,8 @@ components:
         contact_penetration_um:
           type: number
           title: Contact Penetration Um
-          description: Largest penetration of the skin into the handle at the reported state (what the
-            contact penalty leaves)
+          description: Largest mean penetration of a skin face into the handle at the reported state (what
+            the contact penalty leaves)
       additionalProperties: false
       type: object
       required:

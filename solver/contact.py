@@ -10,15 +10,24 @@ rule) the gap is ``g = |x_perp| - R + offset`` with ``x_perp`` the part of ``x -
 the axis, and the contact normal is the radial unit vector ``n = x_perp/|x_perp|`` (from the
 axis outwards). Points whose axial coordinate lies beyond ``+-L/2`` are not in contact.
 
-- Normal: augmented-Lagrangian penalty, ``p = max(0, lambda - eps_n g)`` per quadrature point;
-  ``augment`` is the Uzawa update ``lambda <- p``.
+- Normal: one pressure per face from the face's mean gap (a mortar-type weak constraint with a
+  piecewise-constant multiplier), augmented-Lagrangian penalty
+
+      g_s = (1/A_s) sum_q g dA,   p_s = max(0, lambda_s - eps_n g_s)          (C1)
+
+  (sums over the face's points within the handle's length, ``A_s`` their area); ``augment`` is
+  the Uzawa update ``lambda_s <- p_s``. One constraint per face, about one per two normal
+  unknowns of the skin (a triangle6 surface has about two nodes per face), where the pointwise
+  law (6 per face) over-constrained the surface: its Uzawa updates did not settle on the hand
+  and its point peak had no limit (docs/contact.md).
 - Friction: regularised Coulomb, trial ``t_tr = P (t_T^n - eps_t (x - x^n))`` with ``P = I - n n``,
   ``t_T^n`` and ``x^n`` the tangential traction and the point's position at the last ``commit``
   (the handle is fixed, so ``x - x^n`` is the displacement increment); stick if
-  ``|t_tr| <= mu p`` else the return ``t_T = mu p t_tr/|t_tr|``.
-- Traction on the skin ``t = p n + t_T``, integrated over the **current** area of the face at
-  the quadrature point, ``dA = w_q |x_,xi x x_,eta|``; the tangent includes the derivative of
-  that area, of the normal and of the friction return (non-symmetric: area term, slip).
+  ``|t_tr| <= mu p_s`` else the return ``t_T = mu p_s t_tr/|t_tr|``, at each quadrature point.
+- Traction on the skin ``t = p_s n + t_T`` at each point, integrated over the **current** area
+  of the face at the quadrature point, ``dA = w_q |x_,xi x x_,eta|``; the tangent includes the
+  derivative of that area, of the normal, of the face pressure (through ``g_s``: a rank-one
+  block per face) and of the friction return (non-symmetric: area term, slip).
 
 Sign conventions: ``force`` is the external force ON the skin nodes (add it to the right-hand
 side: residual ``r = f_int(u) - f_ext - force(u)``); ``tangent = d force / d u`` (so the Newton
@@ -146,9 +155,12 @@ class ContactResult:
     ``force`` (3n,) is the force ON the skin nodes (external-force sign); ``tangent`` (3n, 3n) is
     ``d force / d u`` (consistent; non-symmetric in slip and through the current-area term),
     assembled on first use from ``tangent_blocks`` (f, 18, 18), the blocks of the faces
-    ``tangent_faces`` (f,) with a point in contact, on the face dofs ``3 node + comp`` in node order
+    ``tangent_faces`` (f,) in contact, on the face dofs ``3 node + comp`` in node order
     (a caller with its own sparsity pattern scatters the blocks itself).
-    ``group_normal_force_n`` = sum of ``p dA`` per skin group (N), ``group_normal_force_gradient``
+    ``face_pressure_pa`` (s,) and ``face_gap_m`` (s,) are ``p_s`` and ``g_s`` of Eq. (C1) (``inf``
+    for a face wholly beyond the handle's ends); ``pressure_pa`` (s, q) is ``p_s`` at the face's
+    points on the handle's length, ``gap_m`` (s, q) the pointwise gap.
+    ``group_normal_force_n`` = sum of ``p_s A_s`` per skin group (N), ``group_normal_force_gradient``
     (n_groups, 3n) its derivative w.r.t. ``u``. ``stick`` is True at active points in stick.
     ``normal`` (s, q, 3) radial unit vectors, ``tangential_traction_pa`` (s, q, 3) the friction
     traction on the skin, ``active`` (s, q) points with ``p > 0``.
@@ -159,6 +171,8 @@ class ContactResult:
     tangent_faces: NDArray[np.int64]
     tangent_dofs: NDArray[np.int64]
     n_dof: int
+    face_pressure_pa: NDArray[np.float64]
+    face_gap_m: NDArray[np.float64]
     pressure_pa: NDArray[np.float64]
     gap_m: NDArray[np.float64]
     qp_points_m: NDArray[np.float64]
@@ -217,9 +231,8 @@ class CylinderContact:
         self.mu = float(friction_coefficient)
         self.dofs = _face_dofs(self.faces)
         self.ndof = 3 * len(self.nodes)
-        nq = len(_QP_W)
-        self.multipliers = np.zeros((len(self.faces), nq))
-        self.t_old = np.zeros((len(self.faces), nq, 3))
+        self.multipliers = np.zeros(len(self.faces))
+        self.t_old = np.zeros((len(self.faces), len(_QP_W), 3))
         self.x_old = np.einsum("qa,sai->sqi", _N, self.nodes[self.faces])
 
     # ----------------------------------------------------------------------------- geometry
@@ -254,60 +267,81 @@ class CylinderContact:
     def evaluate(self, u: NDArray[np.float64], offset_m: float = 0.0) -> ContactResult:
         """Contact force, consistent tangent and pressures at displacement ``u`` (n, 3).
 
-        ``offset_m`` is added to the gap (a positive value withdraws the handle surface, used to
-        ramp an initial interference in). Tractions, tangents and gradients are computed on the
-        faces with a point in contact only (index ``f``).
+        ``offset_m`` is added to the gap (a positive value withdraws the handle surface
+        radially, a negative one presses it in without moving the skin). Tractions, tangents and gradients are computed on the
+        faces in contact only (index ``f``). The pressure is one value per face, from the face's
+        mean gap (module docstring, Eq. (C1)).
         """
         geo = self._geometry(u)
         gap = geo["r"] - self.handle.radius_m + offset_m
         inside = np.abs(geo["s_ax"]) <= 0.5 * self.handle.length_m
-        p = np.where(inside, np.maximum(0.0, self.multipliers - self.eps_n * gap), 0.0)
+        w = geo["dA"] * inside                                       # dA over the handle's length
+        area = w.sum(axis=1)                                         # A_s
+        face_gap = np.divide((w * gap).sum(axis=1), area, out=np.full(len(area), np.inf),
+                             where=area > 0)                         # g_s = int g dA / A_s
+        face_p = np.where(area > 0, np.maximum(0.0, self.multipliers - self.eps_n * face_gap), 0.0)
+        p = face_p[:, None] * inside
         active = p > 0.0
-        f = np.flatnonzero(active.any(axis=1))
+        f = np.flatnonzero(face_p > 0.0)
         sub = {key: val[f] for key, val in geo.items()}
         n, r, dA, pf, af = sub["n"], sub["r"], sub["dA"], p[f], active[f]
         nn = n[..., :, None] * n[..., None, :]
         proj_t = np.eye(3) - nn                                      # P = I - n n
         q_circ = proj_t - np.outer(self.axis, self.axis)             # Q = I - a a - n n
-        t_f, d_t, stick_f = self._friction(f, sub["xq"], n, r, pf, af, proj_t, q_circ)
+        t_f, d_t, dt_dp, stick_f = self._friction(f, sub["xq"], n, r, pf, af, proj_t, q_circ)
         traction = pf[..., None] * n + t_f
-        d_trac = ((-self.eps_n * nn + (pf / r)[..., None, None] * q_circ + d_t)
-                  * af[..., None, None])
+        d_trac = ((pf / r)[..., None, None] * q_circ + d_t) * af[..., None, None]
         force = np.bincount(self.dofs[f].ravel(),
                             weights=np.einsum("qa,sqi,sq->sai", _N, traction, dA).ravel(),
                             minlength=self.ndof)
-        grad_a = self._area_gradient(sub)
-        blocks = self._tangent_blocks(dA, d_trac, traction, grad_a)
-        gnf = np.bincount(self.face_group, weights=(p * geo["dA"]).sum(1),
-                          minlength=self.n_groups)
-        gnf_grad = self._group_force_gradient(f, pf, dA, n, grad_a)
-        area = np.bincount(self.face_group, weights=(geo["dA"] * active).sum(1),
-                           minlength=self.n_groups)
+        grad_a = self._area_gradient(sub) * af[..., None, None]
+        dp = self._face_pressure_gradient(n, dA * af, area[f], gap[f] - face_gap[f, None], grad_a)
+        dforce_dp = np.einsum("qa,sqi,sq->sai", _N, af[..., None] * n + dt_dp, dA)
+        blocks = (self._tangent_blocks(dA, d_trac, traction, grad_a)
+                  + np.einsum("sai,sbj->saibj", dforce_dp, dp).reshape(-1, 18, 18))
+        gnf_grad = self._group_force_gradient(f, area[f, None, None] * dp
+                                              + face_p[f, None, None] * grad_a.sum(axis=1))
+        gnf = np.bincount(self.face_group, weights=face_p * area, minlength=self.n_groups)
+        contact_area = np.bincount(self.face_group, weights=(geo["dA"] * active).sum(1),
+                                   minlength=self.n_groups)
         pmax = np.zeros(self.n_groups)
-        np.maximum.at(pmax, self.face_group[f], pf.max(axis=1))
+        np.maximum.at(pmax, self.face_group[f], face_p[f])
         t_t = np.zeros_like(geo["xq"])
         t_t[f] = t_f
         stick = np.zeros_like(active)
         stick[f] = stick_f
         return ContactResult(force=force, tangent_blocks=blocks, tangent_faces=f,
-                             tangent_dofs=self.dofs[f], n_dof=self.ndof, pressure_pa=p, gap_m=gap,
+                             tangent_dofs=self.dofs[f], n_dof=self.ndof, face_pressure_pa=face_p,
+                             face_gap_m=face_gap, pressure_pa=p, gap_m=gap,
                              qp_points_m=geo["xq"], qp_area_m2=geo["dA"],
                              group_normal_force_n=gnf, group_normal_force_gradient=gnf_grad,
-                             group_area_m2=area, group_max_pressure_pa=pmax, stick=stick,
+                             group_area_m2=contact_area, group_max_pressure_pa=pmax, stick=stick,
                              active=active, normal=geo["n"], tangential_traction_pa=t_t)
+
+    def _face_pressure_gradient(self, n: NDArray, w: NDArray, area: NDArray, gap_dev: NDArray,
+                                grad_a: NDArray) -> NDArray[np.float64]:
+        """d p_s / d u_b (f, 6, 3) of the faces in contact: ``-eps_n d g_s/du_b`` with
+        ``A_s d g_s/du_b = sum_q w_q N_b n_q + (g_q - g_s) d(dA_q)/du_b`` (``w`` = dA on the
+        handle's length, ``gap_dev`` = g_q - g_s, ``grad_a`` zero off it)."""
+        dg = (np.einsum("sq,qb,sqj->sbj", w, _N, n)
+              + np.einsum("sq,sqbj->sbj", gap_dev, grad_a)) / area[:, None, None]
+        return -self.eps_n * dg
 
     def _friction(self, f: NDArray, xq: NDArray, n: NDArray, r: NDArray, p: NDArray,
                   active: NDArray, proj_t: NDArray,
-                  q_circ: NDArray) -> tuple[NDArray, NDArray, NDArray]:
-        """Regularised Coulomb return mapping on faces ``f`` and ``d t_T / d x`` (f, q, 3, 3).
+                  q_circ: NDArray) -> tuple[NDArray, NDArray, NDArray, NDArray]:
+        """Regularised Coulomb return mapping on faces ``f``: ``t_T``, ``d t_T / d x`` at fixed
+        pressure (f, q, 3, 3), ``d t_T / d p`` (f, q, 3) and the stick mask.
 
         Trial ``t_tr = P v``, ``v = t_T^n - eps_t (x - x^n)``; ``d t_tr/dx = -eps_t P
         - (n.v/r) Q - (1/r) n (Q v)^T`` (``dn/dx = Q/r``). Slip: ``t_T = mu p m`` with
-        ``m = t_tr/|t_tr|``, ``d t_T/dx = -mu eps_n m n^T + (mu p/|t_tr|)(I - m m) d t_tr/dx``.
+        ``m = t_tr/|t_tr|``, ``d t_T/dx = (mu p/|t_tr|)(I - m m) d t_tr/dx`` and
+        ``d t_T/dp = mu m``; the pressure's own derivative is the caller's (face mean gap).
         """
         shape = p.shape
         if self.mu == 0.0:
-            return np.zeros(shape + (3,)), np.zeros(shape + (3, 3)), np.zeros(shape, bool)
+            return (np.zeros(shape + (3,)), np.zeros(shape + (3, 3)), np.zeros(shape + (3,)),
+                    np.zeros(shape, bool))
         v = self.t_old[f] - self.eps_t * (xq - self.x_old[f])
         nv = np.einsum("sqi,sqi->sq", n, v)
         t_tr = v - nv[..., None] * n
@@ -320,13 +354,12 @@ class CylinderContact:
         safe = np.where(slip, norm_tr, 1.0)
         m = t_tr / safe[..., None]
         mm = m[..., :, None] * m[..., None, :]
-        d_slip = (-self.mu * self.eps_n * m[..., :, None] * n[..., None, :]
-                  + (self.mu * p / safe)[..., None, None]
-                  * np.einsum("sqij,sqjk->sqik", np.eye(3) - mm, d_tr))
+        d_slip = (self.mu * p / safe)[..., None, None] * np.einsum("sqij,sqjk->sqik",
+                                                                    np.eye(3) - mm, d_tr)
         t_t = np.where(stick[..., None], t_tr, np.where(slip[..., None],
                                                          self.mu * p[..., None] * m, 0.0))
         d_t = np.where(stick[..., None, None], d_tr, np.where(slip[..., None, None], d_slip, 0.0))
-        return t_t, d_t, stick
+        return t_t, d_t, np.where(slip[..., None], self.mu * m, 0.0), stick
 
     def _tangent_blocks(self, dA: NDArray, d_trac: NDArray, traction: NDArray,
                         grad_a: NDArray) -> NDArray[np.float64]:
@@ -336,11 +369,9 @@ class CylinderContact:
                               grad_a, optimize=True))
         return blocks.reshape(-1, 18, 18)
 
-    def _group_force_gradient(self, f: NDArray, p: NDArray, dA: NDArray, n: NDArray,
-                              grad_a: NDArray) -> sp.csr_matrix:
-        """d(sum p dA per group)/du (n_groups, 3n): ``-eps_n dA N_b n + p d(dA)/du_b``."""
-        g = (np.einsum("sq,qb,sqj->sbj", -self.eps_n * dA * (p > 0), _N, n)
-             + np.einsum("sq,sqbj->sbj", p, grad_a)).reshape(len(f), 18)
+    def _group_force_gradient(self, f: NDArray, grad: NDArray) -> sp.csr_matrix:
+        """d(sum p_s A_s per group)/du (n_groups, 3n) from the faces' ``d(p_s A_s)/du_b`` (f, 6, 3)."""
+        g = grad.reshape(len(f), 18)
         rows = np.broadcast_to(self.face_group[f][:, None], g.shape)
         return sp.coo_matrix((g.ravel(), (rows.ravel(), self.dofs[f].ravel())),
                              shape=(self.n_groups, self.ndof)).tocsr()
@@ -354,12 +385,12 @@ class CylinderContact:
     def multiplier_change(self, result: ContactResult) -> float:
         """Largest change (Pa) the next Uzawa update would make to a multiplier at ``result``:
         zero where the constraint is met exactly (no penetration where the handle presses)."""
-        return float(np.max(np.abs(result.pressure_pa - self.multipliers), initial=0.0))
+        return float(np.max(np.abs(result.face_pressure_pa - self.multipliers), initial=0.0))
 
     def augment(self, result: ContactResult) -> float:
-        """Uzawa update ``lambda <- max(0, lambda - eps_n g)``; returns max change (Pa)."""
+        """Uzawa update ``lambda_s <- max(0, lambda_s - eps_n g_s)``; returns max change (Pa)."""
         change = self.multiplier_change(result)
-        self.multipliers = result.pressure_pa.copy()
+        self.multipliers = result.face_pressure_pa.copy()
         return change
 
     def reset_multipliers(self) -> None:
@@ -487,19 +518,22 @@ class CylinderContact:
                            stick_penalty_pa_per_m: float | None = None) -> sp.csr_matrix:
         """Contact stiffness ``K_c`` (3n, 3n) about ``result`` for the harmonic step.
 
-        Every active point in stick: ``K_c = sum_q N_a N_b dA (eps_n n n^T + eps_t (I - n n^T))``,
-        with the geometry, area and normal of ``result`` frozen (the prestress terms ``p/r`` and
-        ``d dA/du`` of ``tangent`` are left out); symmetric positive semi-definite (a stiffness:
-        add it to K). ``stick_penalty_pa_per_m`` overrides ``eps_t`` (default: the grip's).
+        Every face in contact, in stick: the normal penalty on its mean gap,
+        ``(eps_n / A_s) D_a D_b^T`` with ``D_a = sum_q N_a n dA`` (Eq. (C1) linearised), and the
+        tangential ``sum_q N_a N_b dA eps_t (I - n n^T)``; the geometry, area and normal of
+        ``result`` frozen (the prestress terms ``p/r`` and ``d dA/du`` of ``tangent`` are left
+        out); symmetric positive semi-definite (a stiffness: add it to K).
+        ``stick_penalty_pa_per_m`` overrides ``eps_t`` (default: the grip's).
         """
         eps_t = self.eps_t if stick_penalty_pa_per_m is None else float(stick_penalty_pa_per_m)
-        n, dA, act = result.normal, result.qp_area_m2, result.active
-        nn = n[..., :, None] * n[..., None, :]
-        d = (self.eps_n - eps_t) * nn + eps_t * np.eye(3)
-        f = act.any(axis=1)
-        blocks = np.einsum("qab,sqij->saibj", _NN, (dA * act)[f][..., None, None] * d[f],
-                           optimize=True)
-        return _assemble_blocks(self.dofs[f], blocks.reshape(-1, 18, 18), self.ndof)
+        f = np.flatnonzero(result.face_pressure_pa > 0.0)
+        n, dA = result.normal[f], (result.qp_area_m2 * result.active)[f]
+        d = np.einsum("qa,sqi,sq->sai", _N, n, dA)
+        normal = (self.eps_n / dA.sum(axis=1))[:, None, None, None, None] * np.einsum(
+            "sai,sbj->saibj", d, d)
+        tangential = np.einsum("qab,sqij->saibj", _NN, eps_t * dA[..., None, None]
+                               * (np.eye(3) - n[..., :, None] * n[..., None, :]), optimize=True)
+        return _assemble_blocks(self.dofs[f], (normal + tangential).reshape(-1, 18, 18), self.ndof)
 
     def base_motion_load(self, result: ContactResult,
                          stick_penalty_pa_per_m: float | None = None) -> NDArray[np.float64]:

@@ -8,8 +8,10 @@ per finger: its total normal contact force on the handle equals ``alpha_i * lamb
     [ G B   0 ] [ds] = [ -g       ]
 
 by one factorisation of K and five right-hand sides (Schur complement on the 4 x 4 block).
-The initial interference of the mesh is ramped in through the contact offset over the first
-load steps (NUMERICS.md). Friction history is committed after each converged step; the
+The mesh's small initial interference with the handle is there from the first load step: the
+contact pressure is a face's mean (``solver.contact``), and a finger must touch for its force to
+be controlled by its moments (a finger that leaves the handle during an iteration keeps its
+moment, ``_BorderedFactor``). Friction history is committed after each converged step; the
 augmented-Lagrangian multipliers are updated (Uzawa) after the last step until the contact
 pressure settles.
 
@@ -60,7 +62,6 @@ class GripSettings:
     max_iterations: int = 40
     max_cutbacks: int = 6
     load_steps: tuple[float, ...] = (0.25, 0.5, 0.75, 1.0)
-    interference_ramp_until: float = 1.0
     augmentations: int = 4
     augment_tol_relative: float = 0.05
     max_rotation_step_rad: float = 0.02
@@ -100,12 +101,17 @@ class GripState:
 class _BorderedFactor:
     """The factorised bordered Newton matrix [[K, -M], [G, 0]] by a Schur complement on the
     finger scales: the factor of K (n_dof, n_dof), K^-1 M (n_dof, 4), G (4, n_dof) and the Schur
-    complement G K^-1 M (4, 4)."""
+    complement G K^-1 M (4, 4).
+
+    A finger with no face in contact has a zero row of G: its force equation cannot be solved
+    for its moment, so that iteration keeps its moment (``ds_i = 0``, the Schur row replaced by
+    the identity) and the moment, unbalanced, turns the finger back onto the handle."""
 
     factor: Factor
     k_inv_m: NDArray[np.float64]
     grad: NDArray[np.float64]
     schur: NDArray[np.float64]
+    touching: NDArray[np.bool_]
 
     @classmethod
     def of(cls, factorizer: Refactorizer, tangent, moments: NDArray, grad: NDArray) -> _BorderedFactor:
@@ -113,12 +119,16 @@ class _BorderedFactor:
         ``factorizer``) and four right-hand sides, the unit finger moments (n_dof, 4)."""
         factor = factorizer.factorize(tangent)
         k_inv_m = factor.solve(moments)
-        return cls(factor, k_inv_m, grad, grad @ k_inv_m)
+        touching = grad.any(axis=1)
+        schur = grad @ k_inv_m
+        schur[~touching] = np.eye(len(schur))[~touching]
+        return cls(factor, k_inv_m, grad, schur, touching)
 
     def solve(self, rhs: NDArray, g: NDArray) -> tuple[NDArray, NDArray]:
-        """dz (n_dof,) and ds (4,) with K dz - M ds = rhs and G dz = -g."""
+        """dz (n_dof,) and ds (4,) with K dz - M ds = rhs and G dz = -g (``ds_i = 0`` for a
+        finger off the handle)."""
         a = self.factor.solve(rhs)
-        ds = np.linalg.solve(self.schur, -g - self.grad @ a)
+        ds = np.linalg.solve(self.schur, np.where(self.touching, -g - self.grad @ a, 0.0))
         return a + self.k_inv_m @ ds, ds
 
 
@@ -132,10 +142,6 @@ class GripSolver:
         self.settings = settings
         self.progress = progress or (lambda fraction: None)
         self.factorizer = Refactorizer()
-
-    def offset(self, lam: float) -> float:
-        ramp = self.settings.interference_ramp_until
-        return self.system.mesh.interference_m * max(0.0, 1.0 - lam / ramp)
 
     def _residuals(self, ev: Evaluation, scales: NDArray, lam: float) -> tuple[NDArray, NDArray]:
         r = self.system.residual(ev, scales)
@@ -169,8 +175,7 @@ class GripSolver:
         the iterations end quadratic. Raises ConvergenceError on failure.
         """
         sys, s = self.system, self.settings
-        offset = self.offset(lam)
-        ev = sys.evaluate(u, offset)
+        ev = sys.evaluate(u)
         r, g = self._residuals(ev, scales, lam)
         bordered = None
         radius, taken = s.trust_initial_factor, None
@@ -183,7 +188,7 @@ class GripSolver:
             if taken is not None:
                 radius = self._adapt_radius(radius, *taken, self._trust_size(dz))
             step = min(1.0, radius / max(self._trust_size(dz), 1e-300))
-            u, scales, ev, r, g, step = self._line_search(u, scales, dz, ds, lam, offset, step)
+            u, scales, ev, r, g, step = self._line_search(u, scales, dz, ds, lam, step)
             taken = (step, self._trust_size(dz))
         if self._balanced(r, g):
             return u, scales, ev, s.max_iterations
@@ -222,7 +227,7 @@ class GripSolver:
             return max(radius / s.trust_growth, 1.0)
         return radius
 
-    def _line_search(self, u, scales, dz, ds, lam, offset, step):
+    def _line_search(self, u, scales, dz, ds, lam, step):
         """Take the fraction ``step`` of the Newton correction (the trust-region cap), halving it
         only if it would invert an element; returns the new state and the fraction taken.
 
@@ -236,7 +241,7 @@ class GripSolver:
         for _ in range(self.settings.line_search_trials):
             u_try = sys.bodies.expand(step * dz, u)
             try:
-                ev = sys.evaluate(u_try, offset)
+                ev = sys.evaluate(u_try)
             except ConvergenceError as exc:
                 if exc.stage != "assembly":          # not an inverted tetrahedron
                     raise
@@ -281,15 +286,16 @@ class GripSolver:
             cutbacks = 0
             self.progress(lam_done * 0.8)
         for k in range(s.augmentations):
-            peak = float(ev.contact.group_max_pressure_pa.max())
-            change = sys.contact.augment(ev.contact) / peak
-            if change <= s.augment_tol_relative:
+            if self._next_change(ev) <= s.augment_tol_relative:
                 break
+            sys.contact.augment(ev.contact)
             u, scales, ev, its = self._newton(u, scales, 1.0)
             sys.contact.commit(ev.contact)
             total += its
             steps.append(StepRecord(1.0, its, float(np.abs(sys.residual(ev, scales)).max()), 0))
             self.progress(0.8 + 0.2 * (k + 1) / s.augmentations)
-        else:
-            change = sys.contact.multiplier_change(ev.contact) / float(ev.contact.group_max_pressure_pa.max())
-        return GripState(u, scales, ev, s, steps, total, change)
+        return GripState(u, scales, ev, s, steps, total, self._next_change(ev))
+
+    def _next_change(self, ev: Evaluation) -> float:
+        """Largest change the next Uzawa update would make to a face pressure, over the peak."""
+        return self.system.contact.multiplier_change(ev.contact) / float(ev.contact.group_max_pressure_pa.max())

@@ -54,7 +54,7 @@ def grip_result(system: HandArmSystem, state: GripState, request: SimulationRequ
                               "disp_tol_m": settings.disp_tol_m, "augment_tol_relative": settings.augment_tol_relative},
         contact_converged=state.augmentation_change_relative <= settings.augment_tol_relative,
         augmentation_change_relative=state.augmentation_change_relative,
-        contact_penetration_um=1e6 * max(0.0, -float(np.min(c.gap_m[c.active], initial=0.0))),
+        contact_penetration_um=1e6 * max(0.0, -float(np.min(c.face_gap_m[c.face_pressure_pa > 0], initial=0.0))),
     )
 
 

@@ -29,8 +29,8 @@ class JointMoments(_Doc):
 
 class FingerContact(_Doc):
     contact_force_n: float = Field(description="Total normal contact force on the handle")
-    max_pressure_kpa: float = Field(description="Largest contact pressure at a point of the skin; "
-                                                "it follows the mesh where the pressure peaks sharply")
+    max_pressure_kpa: float = Field(description="Largest contact pressure of a skin face (the "
+                                                "pressure is constant over each face, from its mean gap)")
     sensor_peak_pressure_kpa: float = Field(
         description="Largest mean contact pressure over a disc of pressure_sensor_diameter_mm on the "
                     "skin: what a pressure sensor of that size reads; converges with the mesh")
@@ -65,12 +65,12 @@ class GripResult(_Doc):
     load_steps: list[StepLog]
     convergence_criteria: dict[str, float]
     contact_converged: bool = Field(description="The contact constraint met convergence_criteria."
-                                    "augment_tol_relative; when false, point pressures are not converged "
+                                    "augment_tol_relative; when false, the pressures are not converged "
                                     "(docs/grip.md)")
     augmentation_change_relative: float = Field(description="Largest change the next augmented-Lagrangian "
                                                 "update would make to a contact pressure, over the peak pressure")
-    contact_penetration_um: float = Field(description="Largest penetration of the skin into the handle at the "
-                                          "reported state (what the contact penalty leaves)")
+    contact_penetration_um: float = Field(description="Largest mean penetration of a skin face into the handle at "
+                                          "the reported state (what the contact penalty leaves)")
 
 
 class PointTransmissibility(_Doc):

@@ -137,7 +137,7 @@ class HandArmSystem:
     def n_dof(self) -> int:
         return self.bodies.n_dof
 
-    def evaluate(self, u: NDArray[np.float64], offset_m: float) -> Evaluation:
+    def evaluate(self, u: NDArray[np.float64]) -> Evaluation:
         """Reduced residual (internal minus contact forces, applied moments excluded) and tangent.
 
         The nodal tangent K_solid + K_skin + K_ground - K_contact is summed as CSR data on the
@@ -147,7 +147,7 @@ class HandArmSystem:
         """
         f_solid, k_data = self.solid.residual_and_tangent_data(u)
         f_skin, k_skin = self.skin.residual_and_tangent_data(u)
-        c = self.contact.evaluate(u, offset_m)
+        c = self.contact.evaluate(u)
         f_self, k_self, n_self = self.self_contact.evaluate(u)
         k_data[self._skin_positions] += k_skin
         k_data[self._ground_positions] += self._ground_values

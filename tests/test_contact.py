@@ -54,31 +54,47 @@ def handle_above(depth: float, length: float = 0.1, y0: float = 0.0) -> HandleGe
 
 
 # ----------------------------------------------------------------------------------- kernel
-def test_kernel_integrates_penalty_overlap_exactly() -> None:
-    """Flat sheet z = 0 under the cylinder sunk by d: p = eps (R - sqrt(x^2 + h^2)), h = R - d.
-
-    Closed forms over the overlap |x| < xc = sqrt(R^2 - h^2), |y| < L/2 (handle ends inside the
-    sheet): N = eps L (R xc - h^2 asinh(xc/h)), F_z = -2 eps L h (R asinh(xc/h) - xc),
-    area = 2 xc L. Grid lines on x = +-xc, y = +-L/2, so each face integrand is smooth.
-    """
-    d, length, eps = 1e-3, 0.03, 3e8
-    h = R - d
-    xc = np.sqrt(R**2 - h**2)
-    xs = np.unique(np.concatenate([np.linspace(-xc, xc, 25), np.linspace(-0.012, -xc, 6),
+def overlap_sheet(n_cells: int, length: float, d: float = 1e-3,
+                  eps: float = 3e8) -> tuple[CylinderContact, object, float]:
+    """Flat sheet z = 0 under the cylinder sunk by d, grid lines on x = +-xc (the edge of the
+    overlap, ``n_cells`` cells across it) and y = +-L/2 (the handle's ends), so every face lies
+    wholly in or wholly out of the overlap; groups x < 0 and x > 0. Returns the contact, its
+    pure-penalty evaluation at u = 0 and xc."""
+    xc = np.sqrt(R**2 - (R - d)**2)
+    xs = np.unique(np.concatenate([np.linspace(-xc, xc, n_cells + 1), np.linspace(-0.012, -xc, 6),
                                    np.linspace(xc, 0.012, 6)]))
     ys = np.unique(np.concatenate([np.linspace(-length / 2, length / 2, 13), [-0.02, 0.02]]))
     nodes, faces = sheet(xs, ys)
     groups = (nodes[faces[:, 0], 0] > 0).astype(int)
     c = CylinderContact(nodes, faces, groups, 2, handle_above(d, length), eps, 0.0)
-    res = c.evaluate(np.zeros_like(nodes))
+    return c, c.evaluate(np.zeros_like(nodes)), xc
+
+
+def test_kernel_integrates_penalty_overlap_exactly() -> None:
+    """Pure penalty on ``overlap_sheet``: the pointwise overlap is -g = R - sqrt(x^2 + h^2),
+    h = R - d, and each face presses with p_s = -eps g_s, its mean (Eq. (C1)).
+
+    Closed forms over the overlap |x| < xc = sqrt(R^2 - h^2), |y| < L/2:
+    N = sum p_s A_s = eps L (R xc - h^2 asinh(xc/h)) exactly (no face straddles the edge),
+    area = 2 xc L; the vertical resultant of the face-constant pressures tends to
+    F_z = -2 eps L h (R asinh(xc/h) - xc) at second order in the face size (the face means
+    differ from the point values by O(h^2)). The deepest face's mean lies between the overlap
+    at its far edge and eps d.
+    """
+    d, length, eps = 1e-3, 0.03, 3e8
+    h = R - d
+    c, res, xc = overlap_sheet(24, length)
     n_exact = eps * length * (R * xc - h**2 * np.arcsinh(xc / h))
     fz_exact = -2 * eps * length * h * (R * np.arcsinh(xc / h) - xc)
     assert res.group_normal_force_n.sum() == pytest.approx(n_exact, rel=1e-9)
     assert res.group_normal_force_n == pytest.approx([n_exact / 2, n_exact / 2], rel=1e-9)
-    assert res.force[2::3].sum() == pytest.approx(fz_exact, rel=1e-9)
+    errors = [abs(r.force[2::3].sum() / fz_exact - 1) for r in (res, overlap_sheet(48, length)[1])]
+    assert errors[0] < 1e-3 and errors[0] / errors[1] == pytest.approx(4.0, rel=0.1)
     assert abs(res.force[0::3].sum()) < 1e-9 * abs(fz_exact)
     assert res.group_area_m2.sum() == pytest.approx(2 * xc * length, rel=1e-12)
-    assert res.group_max_pressure_pa.max() == pytest.approx(eps * d, rel=1e-3)
+    dx = 2 * xc / 24
+    assert eps * (d - dx**2 / (2 * h)) < res.group_max_pressure_pa.max() <= eps * d
+    assert res.group_max_pressure_pa.max() == res.face_pressure_pa.max()
     x = res.qp_points_m
     assert np.allclose(res.gap_m, np.hypot(x[..., 0], x[..., 2] - h) - R, atol=1e-15)
     # the unrolled map (area-weighted mean per cell): its integral over the handle is N up to
@@ -89,22 +105,21 @@ def test_kernel_integrates_penalty_overlap_exactly() -> None:
     assert th[np.argmax(pk.max(axis=0))] == pytest.approx(-90.0, abs=2.0)  # below the axis: -z
     assert y[0] == pytest.approx(-0.5e3 * length * (1 - 1 / 30))
     _, _, pmax = c.pressure_map(res, 90, 30, statistic="max")
-    assert 1e3 * pmax.max() == pytest.approx(eps * d, rel=1e-3)
+    assert 1e3 * pmax.max() == pytest.approx(res.face_pressure_pa.max(), rel=1e-9)
 
 
 def test_group_force_is_the_resultant_of_the_tractions() -> None:
-    """The same sheet: each half carries F_z / 2 and, the pressure leaning outwards, F_x =
-    +-eps L d^2 / 2 (the integral of eps (R - r) x / r over 0 < x < xc), so |F| of a half is
-    less than its scalar sum of p dA; the groups' resultants sum to the nodal forces."""
+    """``overlap_sheet``: each half carries F_z / 2 and, the pressure leaning outwards, F_x
+    tends to +-eps L d^2 / 2 (the integral of eps (R - r) x / r over 0 < x < xc) at second
+    order in the face size, so |F| of a half is less than its scalar sum of p dA; the groups'
+    resultants sum to the nodal forces."""
     d, length, eps = 1e-3, 0.03, 3e8
-    xc = np.sqrt(R**2 - (R - d)**2)
-    nodes, faces = sheet(np.linspace(-xc, xc, 25), np.linspace(-length / 2, length / 2, 13))
-    groups = (nodes[faces[:, 0], 0] > 0).astype(int)
-    c = CylinderContact(nodes, faces, groups, 2, handle_above(d, length), eps, 0.0)
-    res = c.evaluate(np.zeros_like(nodes))
+    c, res, _ = overlap_sheet(24, length)
     F = c.group_force(res)
     fx = eps * length * d**2 / 2
-    np.testing.assert_allclose(F[:, 0], [-fx, fx], rtol=1e-9)
+    errors = [np.abs(c_.group_force(r)[:, 0] / [-fx, fx] - 1).max()
+              for c_, r, _ in ((c, res, 0), overlap_sheet(48, length))]
+    assert errors[0] < 1e-2 and errors[0] / errors[1] == pytest.approx(4.0, rel=0.1)
     np.testing.assert_allclose(F[:, 2], res.force[2::3].sum() / 2, rtol=1e-9)
     assert np.all(np.linalg.norm(F, axis=1) < res.group_normal_force_n)
     np.testing.assert_allclose(F.sum(axis=0), res.force.reshape(-1, 3).sum(axis=0), rtol=1e-12,
@@ -112,8 +127,11 @@ def test_group_force_is_the_resultant_of_the_tractions() -> None:
 
 
 def test_pressure_map_cells_finer_than_faces() -> None:
-    """Coarse faces (5 mm) under a fine map (1.75 x 1 mm cells): the map follows the exact
-    field p = eps (R - sqrt(x^2 + h^2)) at x = h tan(theta + 90 deg), its peak is eps d."""
+    """Coarse faces (columns of 0.8 xc = 5 mm, xc the overlap's half-width) under a fine map
+    (5 deg x 0.2 mm cells): the map reads the face-constant pressure of the face under each cell.
+    The two faces of the central column press alike (mirror images in x), the highest; cells
+    within that column read exactly it, cells beyond the faces that reach the overlap read 0.
+    A skin point at x lies under the handle at theta = atan(x / h) - 90 deg."""
     d, eps = 1e-3, 3e8
     h = R - d
     xc = np.sqrt(R**2 - h**2)
@@ -121,12 +139,16 @@ def test_pressure_map_cells_finer_than_faces() -> None:
     c = CylinderContact(nodes, faces, np.zeros(len(faces), int), 1, handle_above(d), eps, 0.0)
     res = c.evaluate(np.zeros_like(nodes))
     th, y, pk = c.pressure_map(res, 72, 100)
-    band = np.abs(y) < 9.0                                      # rows fully on the sheet
-    assert 1e3 * pk[band].max() == pytest.approx(eps * d, rel=0.1)
     row = 1e3 * pk[np.argmin(np.abs(y))]
-    exact = np.maximum(eps * (R - h / np.cos(np.radians(th + 90))), 0)
-    inside = np.abs(th + 90) < 15
-    assert np.abs(row - exact)[inside].max() < 0.1 * eps * d
+    half = 2.5                                                  # half a cell, degrees
+    x_lo = h * np.tan(np.radians(np.abs(th + 90) - half))
+    x_hi = h * np.tan(np.radians(np.abs(th + 90) + half))
+    central = (np.abs(th + 90) < 90 - half) & (x_hi < 0.4 * xc)
+    outside = (np.abs(th + 90) < 90 - half) & (x_lo > 1.2 * xc)
+    assert central.sum() == 2 and outside.sum() >= 3
+    np.testing.assert_allclose(row[central], res.face_pressure_pa.max(), rtol=1e-9)
+    assert np.all(row[outside] == 0.0)
+    assert 1e3 * pk.max() == pytest.approx(res.face_pressure_pa.max(), rel=1e-9)
 
 
 def disc_mean_of_overlap(eps: float, h: float, r: float) -> float:
@@ -143,8 +165,10 @@ def disc_mean_of_overlap(eps: float, h: float, r: float) -> float:
 def test_sensor_peak_is_the_disc_mean_of_the_closed_form_field(diameter: float) -> None:
     """Sheet on a graded grid (faces 0.5 to 1.6 mm) under the sunk handle (overlap half-width
     6.2 mm): the sensor peak is the mean of the exact field over the disc centred on the line
-    x = 0 (closed form by chords), within 0.3 %, for discs inside the overlap and one wider
-    than it; a second group far off the handle reads 0."""
+    x = 0 (closed form by chords), within 0.3 % for discs inside the overlap and 0.5 % for one
+    wider than it (whose mean takes in the faces straddling the overlap's edge, where the
+    face-constant pressure differs most from the field); a second group far off the handle
+    reads 0."""
     d, eps = 1e-3, 3e8
     h = R - d
     xs = np.concatenate([-np.geomspace(0.012, 5e-4, 13), [0.0], np.linspace(1e-3, 0.024, 24)])
@@ -152,7 +176,8 @@ def test_sensor_peak_is_the_disc_mean_of_the_closed_form_field(diameter: float) 
     groups = (nodes[faces[:, :3], 0].mean(axis=1) > 0.015).astype(int)
     c = CylinderContact(nodes, faces, groups, 2, handle_above(d), eps, 0.0)
     peak = c.sensor_peak_pressure(c.evaluate(np.zeros_like(nodes)), diameter)
-    assert peak[0] == pytest.approx(disc_mean_of_overlap(eps, h, diameter / 2), rel=3e-3)
+    rel = 3e-3 if diameter < 2 * np.sqrt(R**2 - h**2) else 5e-3
+    assert peak[0] == pytest.approx(disc_mean_of_overlap(eps, h, diameter / 2), rel=rel)
     assert peak[0] < eps * d and peak[1] == 0.0
 
 
@@ -161,7 +186,8 @@ def test_small_sensor_reads_the_point_peak_and_bad_diameters_are_refused() -> No
     nodes, faces = sheet(np.linspace(-0.012, 0.012, 25), np.linspace(-0.01, 0.01, 5))
     c = CylinderContact(nodes, faces, np.zeros(len(faces), int), 1, handle_above(d), eps, 0.0)
     res = c.evaluate(np.zeros_like(nodes))
-    assert c.sensor_peak_pressure(res, 0.2e-3)[0] == pytest.approx(eps * d, rel=2e-3)
+    assert c.sensor_peak_pressure(res, 0.2e-3)[0] == pytest.approx(res.face_pressure_pa.max(),
+                                                                   rel=1e-9)
     far = c.evaluate(np.zeros_like(nodes), offset_m=2 * d)
     assert c.sensor_peak_pressure(far, 6e-3)[0] == 0.0
     for bad in (0.0, -1e-3, float("nan")):
@@ -171,14 +197,16 @@ def test_small_sensor_reads_the_point_peak_and_bad_diameters_are_refused() -> No
 
 def test_offset_and_uzawa_multiplier() -> None:
     """A positive offset withdraws the handle; Uzawa with the rigid sheet held in place
-    accumulates lambda_k = k eps d (gap unchanged), the change per update is eps d."""
+    accumulates lambda_k = k eps |g_s| (gap unchanged): the first change is the largest face
+    pressure, eps times the deepest face's mean overlap (just under eps d)."""
     d, eps = 1e-3, 1e8
     nodes, faces = sheet(np.linspace(-0.01, 0.01, 11), np.linspace(-0.01, 0.01, 5))
     c = CylinderContact(nodes, faces, np.zeros(len(faces), int), 1, handle_above(d), eps, 0.0)
     u = np.zeros_like(nodes)
     assert c.evaluate(u, offset_m=d).group_normal_force_n[0] == 0.0
     r0 = c.evaluate(u)
-    assert c.augment(r0) == pytest.approx(eps * d, rel=1e-3)
+    assert c.augment(r0) == pytest.approx(-eps * r0.face_gap_m.min(), rel=1e-12)
+    assert 0.98 * eps * d < c.multipliers.max() < eps * d
     r1 = c.evaluate(u)
     assert r1.group_normal_force_n[0] == pytest.approx(2 * r0.group_normal_force_n[0], rel=1e-12)
     c.reset_multipliers()
@@ -301,7 +329,9 @@ def test_friction_sticks_below_and_slides_at_mu_n() -> None:
 def test_harmonic_stiffness_and_base_motion_load() -> None:
     """K_c is symmetric PSD; base_motion_load = K_c T (rigid translation T); in a committed stick
     state it is -tangent T up to the prestress terms (p/r, current area) of a few per cent; the
-    resultant in z is eps_n sum n_z^2 dA + eps_t sum (1 - n_z^2) dA."""
+    resultant in z is eps_n sum_s (sum_q n_z dA)^2 / A_s + eps_t sum (1 - n_z^2) dA (the penalty on
+    each face's mean gap, Eq. (C1), and the stick penalty at its points). With eps_t = eps_n it
+    is below eps_n A by the spread of the normals within each face (Cauchy-Schwarz)."""
     c, u = wavy_state(2)
     res = c.evaluate(u)
     c.commit(res)
@@ -315,10 +345,11 @@ def test_harmonic_stiffness_and_base_motion_load() -> None:
     assert np.allclose(load, kc @ t, rtol=0, atol=1e-12 * abs(load).max())
     nz2 = res.normal[..., 2] ** 2
     dA = res.qp_area_m2 * res.active
-    expected = c.eps_n * np.sum(nz2 * dA) + c.eps_t * np.sum((1 - nz2) * dA)
+    normal = np.sum((res.normal[..., 2] * dA).sum(axis=1) ** 2 / np.maximum(dA.sum(axis=1), 1e-300))
+    expected = c.eps_n * normal + c.eps_t * np.sum((1 - nz2) * dA)
     assert load[2::3, 2].sum() == pytest.approx(expected, rel=1e-12)
-    stiff = c.base_motion_load(res, stick_penalty_pa_per_m=c.eps_n)
-    assert stiff[2::3, 2].sum() == pytest.approx(c.eps_n * dA.sum(), rel=1e-12)
+    stiff = c.base_motion_load(res, stick_penalty_pa_per_m=c.eps_n)[2::3, 2].sum()
+    assert 0.99 * c.eps_n * dA.sum() < stiff < c.eps_n * dA.sum()
     consistent = -(res.tangent @ t)
     assert np.linalg.norm(consistent[:, 2] - load[:, 2]) < 0.05 * np.linalg.norm(load[:, 2])
 
@@ -482,9 +513,10 @@ def test_hertz_line_contact_of_elastic_block() -> None:
     length: a = sqrt(4 P R/(pi E*)), p0 = 2 P/(pi a), E* = E/(1 - nu^2) (Johnson 1985, 4.3).
     Half model (x >= 0, symmetry), one element layer with u_y = 0 (plane strain), bottom fixed,
     40 mm (about 20 a) deep and wide, 0.3 mm elements under the contact; the cylinder is sunk
-    0.4 mm in two steps, then 5 Uzawa updates; P is measured. a is measured as 2 sqrt(<x^2>_p)
-    (the second moment of the elliptical Hertz pressure is a^2/4), p0 as the peak
-    quadrature-point pressure. Equilibrium: the contact resultant equals the bottom reaction."""
+    0.4 mm in two steps, then 5 Uzawa updates, the last changing no face pressure by 1 % of p0
+    (measured 0.27 %); P is measured. a is measured as 2 sqrt(<x^2>_p) (the second moment of the
+    elliptical Hertz pressure is a^2/4), p0 as the peak face pressure. Equilibrium: the contact
+    resultant equals the bottom reaction."""
     e_mod, nu, depth, thick = 1e5, 0.3, 4e-4, 2.5e-4
     xs = graded(3e-4, 3e-3, 0.04, 1.5)
     zs = -graded(3e-4, 1.5e-3, 0.04, 1.5)[::-1]
@@ -507,7 +539,7 @@ def test_hertz_line_contact_of_elastic_block() -> None:
     p0_fe = res.pressure_pa.max()
     assert a_fe == pytest.approx(a_hertz, rel=0.03)
     assert p0_fe == pytest.approx(p0_hertz, rel=0.03)
-    assert changes[-1] < 0.05 * p0_hertz < changes[0]
+    assert changes[-1] < 0.01 * p0_hertz < changes[0]           # pointwise multipliers stalled at 2-3 %
     assert -res.gap_m[res.active].min() < 1e-3 * depth
 
 

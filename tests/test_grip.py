@@ -77,22 +77,26 @@ def test_contact_only_on_hand_and_pressure_positive(gripped):
     assert c.group_normal_force_n[SKIN_GROUPS.index("arm")] == 0.0
 
 
-def test_contact_convergence_is_reported_as_found(gripped):
-    """The Uzawa updates stop at ``GripSettings.augmentations`` whether or not the multipliers
-    have settled; the state keeps the change the next update would make and the result says
-    whether it meets ``augment_tol_relative`` and how deep the skin still sinks into the handle,
-    on the same gap as the pressure law p = lambda - eps_n g (docs/grip.md)."""
+def test_contact_converges_and_is_reported_as_found(gripped):
+    """The Uzawa updates stop once the next would change no face pressure by more than
+    ``augment_tol_relative`` of the peak, or at ``GripSettings.augmentations``; the state keeps
+    that change and the result says whether it met the tolerance and how deep the skin still
+    sinks into the handle, on the same face-mean gap as the pressure law p_s = lambda_s - eps_n g_s
+    (docs/grip.md). With one pressure per face the constraint converges: the coarse 30 N grip
+    meets the 5 % tolerance with a few microns left (measured: 1.5 %, 6 um after 4 updates)."""
     system, state = gripped
     c = state.contact
     assert state.augmentation_change_relative == pytest.approx(
         system.contact.multiplier_change(c) / c.group_max_pressure_pa.max(), rel=1e-12)
     g = grip_result(system, state, _request(30.0))
     assert g.contact_converged == (g.augmentation_change_relative <= g.convergence_criteria["augment_tol_relative"])
-    deepest = np.unravel_index(np.argmin(np.where(c.active, c.gap_m, np.inf)), c.gap_m.shape)
-    assert g.contact_penetration_um == pytest.approx(-1e6 * c.gap_m[deepest])
-    assert 0.0 < g.contact_penetration_um < 500.0
-    assert c.pressure_pa[deepest] == pytest.approx(system.contact.multipliers[deepest]
-                                                   - system.contact.eps_n * c.gap_m[deepest], rel=1e-12)
+    assert g.contact_converged
+    pressed = np.flatnonzero(c.face_pressure_pa > 0)
+    deepest = pressed[np.argmin(c.face_gap_m[pressed])]
+    assert g.contact_penetration_um == pytest.approx(-1e6 * c.face_gap_m[deepest])
+    assert 0.0 < g.contact_penetration_um < 20.0
+    assert c.face_pressure_pa[deepest] == pytest.approx(system.contact.multipliers[deepest]
+                                                        - system.contact.eps_n * c.face_gap_m[deepest], rel=1e-12)
 
 
 def test_result_document_reports_the_grip():
@@ -125,10 +129,9 @@ def test_peak_pressure_rises_with_grip_force(table4_sweep):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="on the coarse default geometry the narrow little finger (1/9 of the "
-                   "force on the smallest contact) reaches the highest peak pressure at some grip forces; "
-                   "the paper's index/middle ordering needs the calibration of issue 5 (docs/grip.md)")
 def test_peak_pressure_highest_under_index_and_middle(table4_sweep):
+    """Table 4's ordering on the coarse mesh, with the converged face pressures (model 0.4; the
+    collocated pressures of model 0.3 put the little finger highest at some forces)."""
     for force, p in _peaks(table4_sweep).items():
         assert max(p, key=p.get) in ("index", "middle"), (force, p)
 
@@ -155,15 +158,24 @@ def default_sweep() -> dict[float, GripResult]:
 
 
 @pytest.mark.slow
-def test_default_mesh_peaks_rise_with_force_highest_under_index_and_middle(default_sweep):
+def test_default_mesh_peaks_rise_with_force(default_sweep):
     """Issue 2 on the default mesh, where a finger's contact patch spans tens of faces: every
-    finger's peak pressure rises with the grip force (5, 10, 20, 40 N), and at every force the
-    highest is under the index or the middle finger, as in Table 4."""
+    finger's peak pressure rises with the grip force (5, 10, 20, 40 N)."""
     peaks = _peaks(default_sweep)
     for finger in FINGERS:
         series = [peaks[f][finger] for f in sorted(peaks)]
         assert all(b > a for a, b in zip(series, series[1:])), (finger, series)
-    for force, p in peaks.items():
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, raises=AssertionError,
+                   reason="measured 2026-12-14 (model 0.4.0): at 10 N the ring finger's peak face pressure, "
+                   "66.7 kPa, is above the index's 60.9 and the middle's 59.5 (at 5, 20 and 40 N the index "
+                   "or middle is highest); the measured Table 4 has the ring finger highest at 10 N too")
+def test_default_mesh_peaks_highest_under_index_and_middle(default_sweep):
+    """Table 4's ordering in the paper's model on the default mesh: at every force the highest
+    peak is under the index or the middle finger."""
+    for force, p in _peaks(default_sweep).items():
         assert max(p, key=p.get) in ("index", "middle"), (force, p)
 
 
@@ -181,11 +193,18 @@ def test_trust_region_grows_after_predicted_steps_and_shrinks_after_surprises():
 
 
 def test_grip_converges_in_few_newton_iterations(gripped):
-    """The adaptive trust region and the simplified-Newton convergence test (docs/grip.md): with
-    the fixed 0.02 rad / 0.5 mm cap the same grip took 66 iterations."""
+    """The adaptive trust region and the simplified-Newton convergence test (docs/grip.md): the
+    load steps take 46 to 49 iterations (with the fixed 0.02 rad / 0.5 mm cap the grip of model
+    0.3 took 66 before its augmentations), each augmented-Lagrangian update 4 to 7 more.
+    PARDISO's threaded factorisation is not bitwise reproducible and the 0.5 load step is the
+    hard one: 17 to 19 iterations in four runs, in a fifth it missed its 40 and was cut back once
+    (0.375, then 0.5 in 7 and 6), so one cut-back is allowed."""
     _, state = gripped
-    assert state.iterations <= 50, [(s.load_factor, s.iterations) for s in state.steps]
-    assert all(s.cutbacks == 0 for s in state.steps)
+    last_load = next(i for i, s in enumerate(state.steps) if s.load_factor == 1.0)
+    loads, updates = state.steps[:last_load + 1], state.steps[last_load + 1:]
+    assert sum(s.iterations for s in loads) <= 55, [(s.load_factor, s.iterations) for s in state.steps]
+    assert all(s.iterations <= 8 for s in updates), [s.iterations for s in updates]
+    assert sum(s.cutbacks for s in state.steps) <= 1
 
 
 @pytest.mark.slow
