@@ -407,6 +407,13 @@ class CylinderContact:
         den = np.bincount(self.faces.ravel(), weights=w.sum(2).ravel(), minlength=len(self.nodes))
         return np.divide(num, den, out=np.zeros_like(num), where=den > 0)
 
+    def face_mean(self, result: ContactResult, nodal: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Mean over each face (s,) of a nodal field ``nodal`` (n,) interpolated with the faces'
+        shape functions, ``sum_q N_a v_a dA / sum_q dA`` on the current areas of ``result``:
+        another solver's nodal contact pressure read as this one's face pressures."""
+        w = np.einsum("qa,sq->sa", _N, result.qp_area_m2)
+        return (w * np.asarray(nodal, float)[self.faces]).sum(axis=1) / result.qp_area_m2.sum(axis=1)
+
     def handle_frame(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Unit vectors ``e1, e2`` normal to the axis: ``e1`` is global +x projected off the axis
         (+z if the axis is along x), ``e2 = e1 x axis`` (= +z for the axis along +y)."""

@@ -36,37 +36,41 @@ pytestmark = [pytest.mark.slow,
 @pytest.fixture(scope="module")
 def crosscheck(tmp_path_factory):
     """The coarse 30 N grip in havsim (compression-carrying skin) and its deck run in ccx under
-    havsim's moments: (havsim's grip result, its per-finger resultant contact forces (4,) N,
-    ccx's (4,) N, ccx's contact read-out)."""
+    havsim's moments: (havsim's system, its grip state, its per-finger resultant contact forces
+    (4,) N, ccx's (4,) N, ccx's contact read-out)."""
     request = SimulationRequest.model_validate({"grip_force_n": 30, "mesh": {"resolution": "coarse"}})
     system = HandArmSystem(build_mesh(request.hand, request.handle, request.posture, "coarse"),
                            request.parameters(), skin_wrinkles=False)
     state = GripSolver(system, request.grip_force_n).run()
-    grip = grip_result(system, state, request)
     out = tmp_path_factory.mktemp("ccx")
-    run_ccx(pipeline.export_deck(request, grip), out)
+    run_ccx(pipeline.export_deck(request, grip_result(system, state, request)), out)
     ccx = read_contact(out)
     ours = np.linalg.norm(system.contact.group_force(state.contact)[[SKIN_GROUPS.index(f) for f in FINGERS]], axis=1)
     theirs = np.linalg.norm([ccx["group_force_n"][f] for f in FINGERS], axis=1)
-    return grip, ours, theirs, ccx
+    return system, state, ours, theirs, ccx
 
 
 def test_ccx_agrees_with_havsim_on_the_fingers_contact_force(crosscheck):
     """Measured 2026-12-14 (model 0.4.0): ccx 27.98 N against havsim 29.19 N, -4.2 % (index /
     middle / ring / little -3.0 / -9.2 / -2.6 / +3.8 %); model 0.3's collocated contact gave
     -5.8 %."""
-    _, ours, theirs, _ = crosscheck
+    _, _, ours, theirs, _ = crosscheck
     assert theirs.sum() == pytest.approx(ours.sum(), rel=0.05)
 
 
 @pytest.mark.xfail(strict=True, raises=AssertionError,
-                   reason="measured 2026-12-14 (model 0.4.0): ccx's peak contact pressure is 332 kPa (index / "
-                   "middle / ring / little 273 / 332 / 268 / 248) against havsim's 140 (140 / 95 / 89 / 67). "
-                   "The two are different measures: havsim's is the largest face pressure (each face presses "
-                   "with the mean of its gap, a converged constraint), ccx's the largest point value of its "
-                   "plain penalty, which model 0.3 showed has no settled limit (docs/calculix.md)")
+                   reason="measured 2026-12-14 (model 0.4.0): ccx's nodal contact pressures averaged over "
+                   "havsim's skin faces peak at 205 / 293 / 203 / 119 kPa (index / middle / ring / little; "
+                   "its nodal peaks 273 / 332 / 268 / 248) against havsim's face pressures' 140 / 95 / 89 / 67: "
+                   "the forces agree, but ccx presses them onto patches about half as large "
+                   "(docs/calculix.md)")
 def test_ccx_agrees_with_havsim_on_the_peak_pressure(crosscheck):
-    grip, _, _, ccx = crosscheck
-    peak_ours = max(grip.fingers[f].max_pressure_kpa for f in FINGERS)
-    peak_theirs = max(ccx["group_max_pressure_kpa"][f] for f in FINGERS)
-    assert peak_theirs == pytest.approx(peak_ours, rel=0.15)
+    """Like for like: each solver's pressure as a face mean on havsim's skin faces (ccx's nodal
+    CPRESS interpolated with the faces' shape functions, ``CylinderContact.face_mean``); the
+    largest over the four fingers within 15 %."""
+    system, state, _, _, ccx = crosscheck
+    n = len(system.mesh.nodes)
+    fingers = np.isin(system.contact.face_group, [SKIN_GROUPS.index(f) for f in FINGERS])
+    theirs = system.contact.face_mean(state.contact, ccx["node_pressure_pa"][1:n + 1])[fingers].max()
+    ours = state.contact.face_pressure_pa[fingers].max()
+    assert theirs == pytest.approx(ours, rel=0.15)

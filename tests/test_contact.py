@@ -223,6 +223,19 @@ def test_nodal_pressure_reproduces_uniform_pressure() -> None:
     assert np.allclose(pn, eps * d, rtol=2e-3)
 
 
+def test_face_mean_of_a_linear_nodal_field_is_its_centroid_value() -> None:
+    """``face_mean`` integrates the quadratic interpolant: on flat faces a linear nodal field
+    averages to its value at the centroid, a constant to itself."""
+    nodes, faces = sheet(np.linspace(-0.01, 0.01, 5), np.linspace(-0.01, 0.01, 4))
+    c = CylinderContact(nodes, faces, np.zeros(len(faces), int), 1, handle_above(1e-3), 3e8, 0.0)
+    res = c.evaluate(np.zeros_like(nodes))
+    field = 2.0 + 300.0 * nodes[:, 0] - 50.0 * nodes[:, 1]
+    centroid = nodes[faces[:, :3]].mean(axis=1)
+    np.testing.assert_allclose(c.face_mean(res, field), 2.0 + 300.0 * centroid[:, 0] - 50.0 * centroid[:, 1],
+                               rtol=1e-12)
+    np.testing.assert_allclose(c.face_mean(res, np.full(len(nodes), 7.0)), 7.0, rtol=1e-12)
+
+
 def test_collapsed_iterate_raises() -> None:
     """A face squashed to zero area is not a contact state: ConvergenceError, no number."""
     nodes, faces = sheet(np.linspace(0, 0.01, 3), np.linspace(0, 0.01, 3))

@@ -600,6 +600,8 @@ def read_contact(workdir: str | os.PathLike) -> dict:
     * ``total_normal_force_n``: the sum of ``group_normal_force_n``;
     * ``max_pressure_kpa``: the largest nodal contact pressure on any skin node;
     * ``group_contact_area_m2``, ``group_max_pressure_kpa``: per skin group;
+    * ``node_pressure_pa``: the nodal contact pressure CPRESS indexed by the deck's node number
+      (mesh node ``i`` of ``HandArmMesh.nodes`` is number ``i + 1``), 0 where none is printed;
     * ``contact_force_n`` (3,) and ``contact_moment_n_m`` (3,): resultant force that the handle
       exerts on the hand (pressure and friction) and its moment about the model origin;
     * ``handle_reaction_force_n`` (3,): the sum of the reactions on the prescribed handle nodes,
@@ -642,6 +644,7 @@ def read_contact(workdir: str | os.PathLike) -> dict:
         out["group_shear_force_n"][name] = 0.0 if area == 0 else shear
         out["group_contact_area_m2"][name] = area
         out["group_max_pressure_kpa"][name] = float(pressure[sets[g]].max() / 1e3)
+    out["node_pressure_pa"] = pressure
     out["total_normal_force_n"] = float(sum(out["group_normal_force_n"].values()))
     out["max_pressure_kpa"] = max(out["group_max_pressure_kpa"].values())
     out["contact_force_n"], out["contact_moment_n_m"] = force, moment
