@@ -97,7 +97,7 @@ def _sub_triangle_hats(bary: NDArray[np.float64]) -> NDArray[np.float64]:
 _N, _DXI, _DETA = _triangle6_shape(_QP_BARY)
 _HATS = _sub_triangle_hats(_QP_BARY)
 _NN = np.einsum("qa,qb->qab", _N, _N)
-_N_INV = np.linalg.inv(_N)          # values at the 6 points -> quadratic field's nodal values
+_N_INV = np.linalg.inv(_N)          # positions at the 6 points -> the face's nodal positions
 
 
 def _subdivision_centroids(m: int) -> NDArray[np.float64]:
@@ -109,24 +109,10 @@ def _subdivision_centroids(m: int) -> NDArray[np.float64]:
     return np.column_stack([1 - xi - eta, xi, eta])
 
 
-def _face_samples(result: ContactResult, faces: NDArray[np.int64], spacing_m: float,
-                  size_quantile: float = 1.0) -> tuple[NDArray, NDArray, NDArray]:
-    """Sample the pressure of ``faces`` at the centroids of an m x m subdivision of each, m set so
-    samples lie about ``spacing_m`` apart on the faces up to the ``size_quantile`` of their
-    longest edges (2 <= m <= 16): the quadratic field through the 6 quadrature-point pressures
-    (exact there), clipped at 0, and each sample's current area. ``faces`` (f,) index the
-    result's faces. Returns points (f, m*m, 3) m, pressure (f, m*m) Pa and area (f, m*m) m^2."""
-    xe = np.einsum("ab,sbi->sai", _N_INV, result.qp_points_m[faces])
-    pe = np.einsum("ab,sb->sa", _N_INV, result.pressure_pa[faces])
-    edges = np.linalg.norm(xe[:, [1, 2, 0]] - xe[:, [0, 1, 2]], axis=2).max(axis=1)
-    diam = float(np.quantile(edges, size_quantile)) if len(faces) else 0.0
-    m = int(np.clip(np.ceil(diam / spacing_m), 2, 16))
-    ns, dxi, deta = _triangle6_shape(_subdivision_centroids(m))
-    xs = np.einsum("ka,sai->ski", ns, xe)
-    ps = np.maximum(np.einsum("ka,sa->sk", ns, pe), 0.0)
-    da = (0.5 / m**2) * np.linalg.norm(np.cross(np.einsum("ka,sai->ski", dxi, xe),
-                                                np.einsum("ka,sai->ski", deta, xe)), axis=2)
-    return xs, ps, da
+def _shape_weighted(v: NDArray[np.float64], w: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``sum_q N_a(q) v(q) w(q)`` per face node, (s, 6, 3), from point vectors v (s, q, 3) and
+    point weights w (s, q): the nodal integral of a traction-like field (w = dA)."""
+    return np.einsum("qa,sqi,sq->sai", _N, v, w)
 
 
 def _face_dofs(faces: NDArray[np.int64]) -> NDArray[np.int64]:
@@ -292,11 +278,11 @@ class CylinderContact:
         traction = pf[..., None] * n + t_f
         d_trac = ((pf / r)[..., None, None] * q_circ + d_t) * af[..., None, None]
         force = np.bincount(self.dofs[f].ravel(),
-                            weights=np.einsum("qa,sqi,sq->sai", _N, traction, dA).ravel(),
+                            weights=_shape_weighted(traction, dA).ravel(),
                             minlength=self.ndof)
         grad_a = self._area_gradient(sub) * af[..., None, None]
         dp = self._face_pressure_gradient(n, dA * af, area[f], gap[f] - face_gap[f, None], grad_a)
-        dforce_dp = np.einsum("qa,sqi,sq->sai", _N, af[..., None] * n + dt_dp, dA)
+        dforce_dp = _shape_weighted(af[..., None] * n + dt_dp, dA)
         blocks = (self._tangent_blocks(dA, d_trac, traction, grad_a)
                   + np.einsum("sai,sbj->saibj", dforce_dp, dp).reshape(-1, 18, 18))
         gnf_grad = self._group_force_gradient(f, area[f, None, None] * dp
@@ -323,8 +309,7 @@ class CylinderContact:
         """d p_s / d u_b (f, 6, 3) of the faces in contact: ``-eps_n d g_s/du_b`` with
         ``A_s d g_s/du_b = sum_q w_q N_b n_q + (g_q - g_s) d(dA_q)/du_b`` (``w`` = dA on the
         handle's length, ``gap_dev`` = g_q - g_s, ``grad_a`` zero off it)."""
-        dg = (np.einsum("sq,qb,sqj->sbj", w, _N, n)
-              + np.einsum("sq,sqbj->sbj", gap_dev, grad_a)) / area[:, None, None]
+        dg = (_shape_weighted(n, w) + np.einsum("sq,sqbj->sbj", gap_dev, grad_a)) / area[:, None, None]
         return -self.eps_n * dg
 
     def _friction(self, f: NDArray, xq: NDArray, n: NDArray, r: NDArray, p: NDArray,
@@ -414,6 +399,25 @@ class CylinderContact:
         w = np.einsum("qa,sq->sa", _N, result.qp_area_m2)
         return (w * np.asarray(nodal, float)[self.faces]).sum(axis=1) / result.qp_area_m2.sum(axis=1)
 
+    def _face_samples(self, result: ContactResult, faces: NDArray[np.int64], spacing_m: float,
+                      size_quantile: float = 1.0) -> tuple[NDArray, NDArray, NDArray]:
+        """Sample the pressure of ``faces`` at the centroids of an m x m subdivision of each, m set
+        so samples lie about ``spacing_m`` apart on the faces up to the ``size_quantile`` of their
+        longest edges (2 <= m <= 16): the face's pressure ``p_s`` where the sample lies within the
+        handle's length (0 beyond its ends), and each sample's current area. ``faces`` (f,) index
+        the result's faces. Returns points (f, m*m, 3) m, pressure (f, m*m) Pa, area (f, m*m) m^2."""
+        xe = np.einsum("ab,sbi->sai", _N_INV, result.qp_points_m[faces])
+        edges = np.linalg.norm(xe[:, [1, 2, 0]] - xe[:, [0, 1, 2]], axis=2).max(axis=1)
+        diam = float(np.quantile(edges, size_quantile)) if len(faces) else 0.0
+        m = int(np.clip(np.ceil(diam / spacing_m), 2, 16))
+        ns, dxi, deta = _triangle6_shape(_subdivision_centroids(m))
+        xs = np.einsum("ka,sai->ski", ns, xe)
+        on_handle = np.abs((xs - self.centre) @ self.axis) <= 0.5 * self.handle.length_m
+        ps = result.face_pressure_pa[faces][:, None] * on_handle
+        da = (0.5 / m**2) * np.linalg.norm(np.cross(np.einsum("ka,sai->ski", dxi, xe),
+                                                    np.einsum("ka,sai->ski", deta, xe)), axis=2)
+        return xs, ps, da
+
     def handle_frame(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Unit vectors ``e1, e2`` normal to the axis: ``e1`` is global +x projected off the axis
         (+z if the axis is along x), ``e2 = e1 x axis`` (= +z for the axis along +y)."""
@@ -430,12 +434,11 @@ class CylinderContact:
         towards ``e2`` (``handle_frame``: from +x towards +z for the default handle along +y);
         ``y`` (mm, cell centres over [-L/2, L/2]) along the axis from the handle centre.
         Each face in contact is sampled at the centroids of an m x m subdivision (m chosen so the
-        samples are three times finer than the cells), the pressure there being the quadratic
-        field through its 6 quadrature-point pressures (exact at those points), clipped at 0,
-        and the weight the current area. ``statistic="mean"``: area-weighted average of the
+        samples are three times finer than the cells), the pressure there being the face's
+        ``p_s`` (0 beyond the handle's ends), and the weight the current area. ``statistic="mean"``: area-weighted average of the
         sampled pressure in the cell (cells no contacting face reaches read 0); ``"max"``: the
-        largest sampled pressure in the cell. Cells smaller than the faces are thus filled
-        smoothly instead of by isolated quadrature points.
+        largest sampled pressure in the cell. Cells smaller than the faces are thus filled by
+        the faces under them instead of by isolated quadrature points.
         Returns ``theta_deg (n_theta,)``, ``y_mm (n_y,)``, ``pressure_kpa (n_y, n_theta)``.
         """
         if statistic not in ("mean", "max"):
@@ -448,7 +451,7 @@ class CylinderContact:
         f = np.flatnonzero(result.active.any(axis=1))
         if len(f) == 0:
             return theta_c, y_c, np.zeros((n_y, n_theta))
-        xs, ps, da = _face_samples(result, f, min(cell_dims) / 3)
+        xs, ps, da = self._face_samples(result, f, min(cell_dims) / 3)
         ps = ps.ravel()
         e1, e2 = self.handle_frame()
         rel = xs - self.centre
@@ -487,7 +490,7 @@ class CylinderContact:
         The point maximum (``group_max_pressure_pa``) follows the mesh where the pressure peaks
         sharply (docs/grip.md: -22 to +23 % between the two finest meshes); the mean over a disc
         converges. Faces of the group within reach of its contact are sampled as in
-        ``pressure_map`` (quadratic field through the quadrature-point pressures, samples at most
+        ``pressure_map`` (each face's pressure, samples at most
         about ``diameter_m / 8`` apart but on the largest 10 % of faces); every sample with
         pressure is a candidate centre, and the mean is area-weighted over the group's samples
         within ``diameter_m / 2`` of it (in 3-D: on a skin curved less than the disc this is the
@@ -509,7 +512,7 @@ class CylinderContact:
         near = cKDTree(centroid[hot]).query(centroid, distance_upper_bound=reach)[0] < np.inf
         for g in np.unique(self.face_group[hot]):
             faces = np.flatnonzero(near & (self.face_group == g))
-            xs, ps, da = (a.reshape(-1, *a.shape[2:]) for a in _face_samples(result, faces, radius / 4, 0.9))
+            xs, ps, da = (a.reshape(-1, *a.shape[2:]) for a in self._face_samples(result, faces, radius / 4, 0.9))
             centres = np.flatnonzero(ps > 0.0)
             if centres.size == 0:            # contact at isolated points only: the field reads 0
                 continue
@@ -535,7 +538,7 @@ class CylinderContact:
         eps_t = self.eps_t if stick_penalty_pa_per_m is None else float(stick_penalty_pa_per_m)
         f = np.flatnonzero(result.face_pressure_pa > 0.0)
         n, dA = result.normal[f], (result.qp_area_m2 * result.active)[f]
-        d = np.einsum("qa,sqi,sq->sai", _N, n, dA)
+        d = _shape_weighted(n, dA)
         normal = (self.eps_n / dA.sum(axis=1))[:, None, None, None, None] * np.einsum(
             "sai,sbj->saibj", d, d)
         tangential = np.einsum("qab,sqij->saibj", _NN, eps_t * dA[..., None, None]
