@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import scipy.sparse as sp
 
 from solver import pipeline
-from solver.grip import ALPHA, GripSettings, GripSolver
+from solver.grip import ALPHA, GripSettings, GripSolver, _BorderedFactor
 from solver.post import grip_result
 from solver.handarm import SKIN_GROUPS
+from solver.linalg import Refactorizer
 from solver.request import SimulationRequest
 from solver.result import FINGERS, GripResult
 from solver.system import HandArmSystem
@@ -220,3 +222,21 @@ def test_default_mesh_grip_converges_without_cutbacks(default_sweep):
         assert all(s.cutbacks == 0 and s.residual_norm <= tol for s in g.load_steps), (force, g.load_steps)
         forces = [g.fingers[f].contact_force_n for f in FINGERS]
         np.testing.assert_allclose(forces, ALPHA * force, rtol=2e-3)
+
+
+def test_bordered_solve_keeps_the_moment_of_a_finger_off_the_handle():
+    """A finger with no face in contact (a zero row of G) gets ds_i = 0 and the rest of the
+    bordered system is solved exactly: K dz - M ds = rhs, and G dz = -g on the touching rows."""
+    rng = np.random.default_rng(4)
+    n = 12
+    a = rng.standard_normal((n, n))
+    k = sp.csr_matrix(a @ a.T + n * np.eye(n))
+    moments = rng.standard_normal((n, 4))
+    grad = rng.standard_normal((4, n))
+    grad[2] = 0.0
+    rhs, g = rng.standard_normal(n), rng.standard_normal(4)
+    dz, ds = _BorderedFactor.of(Refactorizer(), k, moments, grad).solve(rhs, g)
+    assert ds[2] == 0.0
+    np.testing.assert_allclose(k @ dz - moments @ ds, rhs, atol=1e-10)
+    touching = [0, 1, 3]
+    np.testing.assert_allclose(grad[touching] @ dz, -g[touching], atol=1e-10)
