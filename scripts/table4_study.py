@@ -68,7 +68,7 @@ def main(argv: list[str] | None = None) -> int:
                     help="parameter overrides as a JSON object; repeat for each variant")
     ap.add_argument("--augmentations", type=int,
                     help="make exactly this many augmented-Lagrangian updates in every grip "
-                         "(default: the grip's own, at most 4 to its tolerance; docs/grip.md)")
+                         "(default: the grip's own, at most 12 to its tolerance; docs/grip.md)")
     ap.add_argument("--out", type=Path, help="also write the rows as JSON here")
     args = ap.parse_args(argv)
     settings = GripSettings() if args.augmentations is None else \

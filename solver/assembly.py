@@ -30,7 +30,7 @@ from numpy.typing import NDArray
 from solver.elements import (solid_jacobians, surface_frames, tet10_shape, tet10_shape_gradients,
                              tet_quadrature, tri6_shape, tri6_shape_gradients, tri_quadrature)
 from solver.errors import ConvergenceError, InvalidModelError
-from solver.materials import InvariantTangent, LinearElasticMembrane, MooneyRivlin, det3
+from solver.materials import InvariantTangent, LinearElasticMembrane, MooneyRivlin, det3, inv3
 
 STIFFNESS_DEGREE_TET = 2
 """4-point rule (C3D10): exact for the linear stiffness of a straight-sided tetra10."""
@@ -222,10 +222,20 @@ class SolidAssembler:
     nodes (n, 3) reference coordinates in m; tets (m, 10) VTK order; ``materials[region[e]]``
     is element e's law. Displacements u are (n, 3) or (3n,) node-major, in m. Internally the
     elements are sorted by region so each material works on a contiguous slice.
+
+    ``mean_dilatation`` (the default) makes the element the mixed P2/P0 one of Simo, Taylor and
+    Pister (1985) with the pressure condensed out: the volumetric energy of element e is
+    V_e U(Theta_e), Theta_e = (1/V_e) int J dV its mean dilatation, so one pressure
+    p_e = U'(Theta_e) acts on the whole element; the isochoric part of Eq. (1) is unchanged.
+    It removes the volumetric stiffening the pointwise U(J) keeps in thin, confined layers of
+    nearly incompressible tissue such as the finger pads (docs/elements.md). ``False`` is the
+    plain displacement element (CalculiX's C3D10).
     """
 
     def __init__(self, nodes: NDArray[np.float64], tets: NDArray[np.int64],
-                 materials: Sequence[MooneyRivlin], region: NDArray[np.int64]) -> None:
+                 materials: Sequence[MooneyRivlin], region: NDArray[np.int64],
+                 mean_dilatation: bool = True) -> None:
+        self.mean_dilatation = mean_dilatation
         self.nodes = np.asarray(nodes, dtype=float)
         self.tets = np.asarray(tets, dtype=np.int64)
         self.materials = tuple(materials)
@@ -246,6 +256,7 @@ class SolidAssembler:
         self.pattern = _SparsePattern(conn, len(self.nodes), self.region_slices)
         self.kernel = _Kernel(self.pattern, conn, dn_dxi, jinv, w[:, None] * det,
                               np.broadcast_to(np.eye(3), jinv.shape))
+        self.volume = self.kernel.wdet.sum(axis=0)                          # (m,) V_e
 
     def _checked_gradient(self, u: NDArray[np.float64], elements: slice = slice(None)
                           ) -> NDArray[np.float64]:
@@ -274,21 +285,53 @@ class SolidAssembler:
         """``residual_and_tangent`` with the tangent as its CSR data (nnz,) on ``pattern``
         (``pattern.indptr``, ``pattern.indices``: the same for every u)."""
         f = self._checked_gradient(u)
-        c = _right_cauchy_green(f)
-        s = np.empty_like(c)
+        s = np.empty_like(f)
         data = np.zeros(self.pattern.nnz)
-        for r, (mat, sel) in enumerate(zip(self.materials, self.region_slices)):
-            s[:, sel], terms = mat.pk2_and_tangent_terms(c[:, sel])
-            data += self.pattern.accumulate(self.kernel.invariant_tangents(f[:, sel], s[:, sel], terms, sel), r)
+        for r, sel in enumerate(self.region_slices):
+            s[:, sel], ke = self._region_stress_and_tangent(f[:, sel], r)
+            data += self.pattern.accumulate(ke, r)
         return self.pattern.vector(self.kernel.forces(f, s)), self.pattern.symmetric(data)
+
+    def _dilatation(self, f: NDArray[np.float64], elements: slice) -> NDArray[np.float64]:
+        """Theta_e = (1/V_e) int J dV (m',), the mean dilatation of each of ``elements``."""
+        return (det3(f) * self.kernel.wdet[:, elements]).sum(axis=0) / self.volume[elements]
+
+    def _pressure(self, f: NDArray[np.float64], r: int) -> NDArray[np.float64] | None:
+        """p_e = U'(Theta_e) at the quadrature points (q, m') of region r; None if pointwise."""
+        if not self.mean_dilatation:
+            return None
+        theta = self._dilatation(f, self.region_slices[r])
+        return np.broadcast_to(self.materials[r].volumetric_pressure(theta), f.shape[:2])
+
+    def _region_stress_and_tangent(self, f: NDArray[np.float64], r: int
+                                   ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """S (q, m', 3, 3) and the element tangent pair blocks (P, m', 3, 3) of region r from F."""
+        mat, sel = self.materials[r], self.region_slices[r]
+        c = _right_cauchy_green(f)
+        pressure = self._pressure(f, r)
+        s, terms = mat.pk2_and_tangent_terms(c, pressure)
+        ke = self.kernel.invariant_tangents(f, s, terms, sel)
+        if pressure is not None:
+            ke += self._dilatation_tangent(f, c, r)
+        return s, ke
+
+    def _dilatation_tangent(self, f: NDArray[np.float64], c: NDArray[np.float64], r: int
+                            ) -> NDArray[np.float64]:
+        """Pair blocks (P, m', 3, 3) of U''(Theta_e) / V_e b_e b_e^T, the stiffness of the element's
+        pressure: b_ai = d(int J dV)/du_ai = int J F^-T_iL G_aL dV (``_Kernel.forces`` with S = J C^-1)."""
+        sel = self.region_slices[r]
+        b = self.kernel.forces(f, det3(f)[..., None, None] * inv3(c), sel)       # (k, m', 3)
+        coef = self.materials[r].volumetric_modulus(self._dilatation(f, sel)) / self.volume[sel]
+        first, second = self.pattern.pairs.T
+        return ((self.pattern.pair_weight[:, None] * coef)[:, :, None, None]
+                * b[first][:, :, :, None] * b[second][:, :, None, :])
 
     def internal_force(self, u: NDArray[np.float64]) -> NDArray[np.float64]:
         """Internal force f_int (3n,); raises ConvergenceError if some det F <= 0."""
         f = self._checked_gradient(u)
-        c = _right_cauchy_green(f)
-        s = np.empty_like(c)
-        for mat, sel in zip(self.materials, self.region_slices):
-            s[:, sel] = mat.pk2(c[:, sel])
+        s = np.empty_like(f)
+        for r, (mat, sel) in enumerate(zip(self.materials, self.region_slices)):
+            s[:, sel] = mat.pk2(_right_cauchy_green(f[:, sel]), self._pressure(f[:, sel], r))
         return self.pattern.vector(self.kernel.forces(f, s))
 
     def energy(self, u: NDArray[np.float64]) -> float:
@@ -297,18 +340,25 @@ class SolidAssembler:
         f = self.kernel.deformation_gradient(u)
         if f.size and np.linalg.det(f).min() <= 0.0:
             return float("inf")
+        return float(sum(self._region_energy(f[:, sel], r) for r, sel in enumerate(self.region_slices)))
+
+    def _region_energy(self, f: NDArray[np.float64], r: int) -> float:
+        """Strain energy (J) of region r from its F (q, m', 3, 3): int W dV, with V_e U(Theta_e)
+        for the volumetric part of a mean-dilatation element."""
+        mat, sel = self.materials[r], self.region_slices[r]
+        wdet = self.kernel.wdet[:, sel]
         c = _right_cauchy_green(f)
-        return float(sum(np.sum(mat.strain_energy_density(c[:, sel]) * self.kernel.wdet[:, sel])
-                         for mat, sel in zip(self.materials, self.region_slices)))
+        if not self.mean_dilatation:
+            return float(np.sum(mat.strain_energy_density(c) * wdet))
+        return float(np.sum(mat.isochoric_energy_density(c) * wdet)
+                     + np.sum(mat.volumetric_energy(self._dilatation(f, sel)) * self.volume[sel]))
 
     def stiffness_of_region(self, u: NDArray[np.float64], region_index: int) -> sp.csr_matrix:
         """Tangent (3n, 3n) of the elements of region ``region_index`` only (Rayleigh beta K
         per tissue). Same sparsity pattern as the full tangent (explicit zeros elsewhere)."""
-        sel = self.region_slices[region_index]
-        f = self._checked_gradient(u, sel)
-        s, terms = self.materials[region_index].pk2_and_tangent_terms(_right_cauchy_green(f))
-        return self.pattern.matrix(
-            self.pattern.accumulate(self.kernel.invariant_tangents(f, s, terms, sel), region_index))
+        f = self._checked_gradient(u, self.region_slices[region_index])
+        _, ke = self._region_stress_and_tangent(f, region_index)
+        return self.pattern.matrix(self.pattern.accumulate(ke, region_index))
 
     def mass_matrix(self, density_kg_m3: Sequence[float]) -> sp.csr_matrix:
         """Consistent mass (3n, 3n), ``density_kg_m3[r]`` for region r (14-point rule)."""

@@ -61,9 +61,9 @@ class GripSettings:
     disp_tol_m: float = 1e-8
     max_iterations: int = 40
     max_cutbacks: int = 6
-    load_steps: tuple[float, ...] = (0.25, 0.5, 0.75, 1.0)
-    augmentations: int = 4
-    augment_tol_relative: float = 0.05
+    load_steps: tuple[float, ...] = (0.25, 0.375, 0.5, 0.75, 1.0)
+    augmentations: int = 12
+    augment_tol_relative: float = 0.02
     max_rotation_step_rad: float = 0.02
     max_displacement_step_m: float = 5e-4
     trust_initial_factor: float = 4.0

@@ -89,36 +89,55 @@ class MooneyRivlin:
 
     def strain_energy_density(self, c: NDArray[np.float64]) -> NDArray[np.float64]:
         """W (...) in J/m^3 per reference volume from C (..., 3, 3); needs det C > 0."""
+        return self.isochoric_energy_density(c) + self.volumetric_energy(np.sqrt(det3(c)))
+
+    def isochoric_energy_density(self, c: NDArray[np.float64]) -> NDArray[np.float64]:
+        """W_iso = C10 (I1bar - 3) + C20 (I1bar - 3)^2 + C01 (I2bar - 3) (...), the part of Eq. (1)
+        that does not change with volume."""
         i1, i2, i3 = _invariants(c)
-        j = np.sqrt(i3)
         f1 = i1 * i3 ** (-1.0 / 3.0) - 3.0
-        return (self.c10_pa * f1 + self.c20_pa * f1 ** 2
-                + self.c01_pa * (i2 * i3 ** (-2.0 / 3.0) - 3.0)
-                + (j - 1.0) ** 2 / self.d1_per_pa)
+        return self.c10_pa * f1 + self.c20_pa * f1 ** 2 + self.c01_pa * (i2 * i3 ** (-2.0 / 3.0) - 3.0)
+
+    def volumetric_energy(self, j: NDArray[np.float64]) -> NDArray[np.float64]:
+        """U(J) = (J - 1)^2 / D1, the volumetric part of Eq. (1)."""
+        return (j - 1.0) ** 2 / self.d1_per_pa
+
+    def volumetric_pressure(self, j: NDArray[np.float64]) -> NDArray[np.float64]:
+        """p = U'(J) = 2 (J - 1) / D1 (tension positive), Pa."""
+        return 2.0 * (j - 1.0) / self.d1_per_pa
+
+    def volumetric_modulus(self, j: NDArray[np.float64]) -> NDArray[np.float64]:
+        """U''(J) = 2 / D1, Pa (the bulk modulus K0 at every J)."""
+        return np.full_like(np.asarray(j, dtype=float), 2.0 / self.d1_per_pa)
 
     def _g1(self, i1: NDArray[np.float64], i3: NDArray[np.float64]) -> NDArray[np.float64]:
         """dW/dI1bar = C10 + 2 C20 (I1bar - 3) (...): the C10 of a Mooney-Rivlin solid at this strain."""
         return self.c10_pa + 2.0 * self.c20_pa * (i1 * i3 ** (-1.0 / 3.0) - 3.0)
 
-    def _w3(self, i1: NDArray[np.float64], i2: NDArray[np.float64], i3: NDArray[np.float64]
-            ) -> NDArray[np.float64]:
-        """dW/dI3 (...) (see ``pk2_and_tangent``)."""
-        j = np.sqrt(i3)
+    def _w3(self, i1: NDArray[np.float64], i2: NDArray[np.float64], i3: NDArray[np.float64],
+            pressure: NDArray[np.float64]) -> NDArray[np.float64]:
+        """dW/dI3 (...) with the volumetric part p dJ/dI3 = p / (2 J) (see ``pk2_and_tangent``)."""
         return (-self._g1(i1, i3) * i1 * i3 ** (-4.0 / 3.0) / 3.0
                 - 2.0 * self.c01_pa * i2 * i3 ** (-5.0 / 3.0) / 3.0
-                + (j - 1.0) / (self.d1_per_pa * j))
+                + 0.5 * pressure / np.sqrt(i3))
 
-    def pk2(self, c: NDArray[np.float64]) -> NDArray[np.float64]:
-        """S = 2 (W_1 1 + W_2 (I1 1 - C) + W_3 I3 C^-1) (..., 3, 3) from C (..., 3, 3)."""
+    def pk2(self, c: NDArray[np.float64], pressure: NDArray[np.float64] | None = None
+            ) -> NDArray[np.float64]:
+        """S = 2 (W_1 1 + W_2 (I1 1 - C) + W_3 I3 C^-1) (..., 3, 3) from C (..., 3, 3).
+
+        ``pressure`` (...), if given, replaces U'(J) in the volumetric stress p J C^-1 (the
+        mean-dilatation element, ``solver.assembly``)."""
         i1, i2, i3 = _invariants(c)
-        return self._pk2(c, i1, i2, i3, inv3(c))
+        p = self.volumetric_pressure(np.sqrt(i3)) if pressure is None else pressure
+        return self._pk2(c, i1, i2, i3, inv3(c), p)
 
     def _pk2(self, c: NDArray[np.float64], i1: NDArray[np.float64], i2: NDArray[np.float64],
-             i3: NDArray[np.float64], c_inv: NDArray[np.float64]) -> NDArray[np.float64]:
-        """S from C, its invariants and its inverse (see ``pk2``)."""
+             i3: NDArray[np.float64], c_inv: NDArray[np.float64], pressure: NDArray[np.float64]
+             ) -> NDArray[np.float64]:
+        """S from C, its invariants, its inverse and the volumetric pressure (see ``pk2``)."""
         w1 = self._g1(i1, i3) * i3 ** (-1.0 / 3.0)
         w2 = self.c01_pa * i3 ** (-2.0 / 3.0)
-        w3 = self._w3(i1, i2, i3)
+        w3 = self._w3(i1, i2, i3, pressure)
         eye = np.broadcast_to(_I3, c.shape)
         return 2.0 * (w1[..., None, None] * eye
                       + w2[..., None, None] * (i1[..., None, None] * eye - c)
@@ -139,9 +158,13 @@ class MooneyRivlin:
         tangent *= 4.0
         return s, tangent
 
-    def pk2_and_tangent_terms(self, c: NDArray[np.float64]
+    def pk2_and_tangent_terms(self, c: NDArray[np.float64], pressure: NDArray[np.float64] | None = None
                               ) -> tuple[NDArray[np.float64], InvariantTangent]:
         """S (..., 3, 3) and the terms of CC = dS/dE from C (..., 3, 3); needs det C > 0.
+
+        ``pressure`` (...), if given, is the volumetric pressure held fixed (the mean-dilatation
+        element, ``solver.assembly``): U'(J) becomes p and U''(J) becomes 0 in W_3 and W_33, whose
+        volumetric parts are p / (2 J) and (U'' - p / J) / (4 J^2).
 
         W is written in the invariants (I1, I2, I3) of C with partials W_a, W_ab; with
         g1 = C10 + 2 C20 (I1bar - 3) and g11 = 2 C20 (the first two derivatives in I1bar):
@@ -160,14 +183,18 @@ class MooneyRivlin:
         """
         i1, i2, i3 = _invariants(c)
         j = np.sqrt(i3)
-        g1, g11, c01, d1 = self._g1(i1, i3), 2.0 * self.c20_pa, self.c01_pa, self.d1_per_pa
+        if pressure is None:
+            p, k = self.volumetric_pressure(j), self.volumetric_modulus(j)
+        else:
+            p, k = pressure, 0.0
+        g1, g11, c01 = self._g1(i1, i3), 2.0 * self.c20_pa, self.c01_pa
         w2 = c01 * i3 ** (-2.0 / 3.0)
-        w3 = self._w3(i1, i2, i3)
+        w3 = self._w3(i1, i2, i3, p)
         w11 = g11 * i3 ** (-2.0 / 3.0)
         w13 = -g1 * i3 ** (-4.0 / 3.0) / 3.0 - g11 * i1 * i3 ** (-5.0 / 3.0) / 3.0
         w23 = -2.0 * c01 * i3 ** (-5.0 / 3.0) / 3.0
         w33 = (4.0 * g1 * i1 * i3 ** (-7.0 / 3.0) / 9.0 + g11 * i1 ** 2 * i3 ** (-8.0 / 3.0) / 9.0
-               + 10.0 * c01 * i2 * i3 ** (-8.0 / 3.0) / 9.0 + 0.5 / (d1 * j ** 3))
+               + 10.0 * c01 * i2 * i3 ** (-8.0 / 3.0) / 9.0 + 0.25 * (k - p / j) / i3)
         c_inv = inv3(c)
         basis = np.stack([np.broadcast_to(_I3, c.shape), c, c_inv], axis=-3)
         coef = np.zeros(c.shape[:-2] + (3, 3))
@@ -175,7 +202,7 @@ class MooneyRivlin:
         coef[..., 0, 2] = coef[..., 2, 0] = i3 * (w13 + w23 * i1)
         coef[..., 1, 2] = coef[..., 2, 1] = -w23 * i3
         coef[..., 2, 2] = w33 * i3 ** 2 + w3 * i3
-        return self._pk2(c, i1, i2, i3, c_inv), InvariantTangent(coef, basis, w2, w3 * i3, c_inv)
+        return self._pk2(c, i1, i2, i3, c_inv, p), InvariantTangent(coef, basis, w2, w3 * i3, c_inv)
 
 
 def _invariants(c: NDArray[np.float64]

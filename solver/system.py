@@ -71,17 +71,20 @@ class Evaluation:
 class HandArmSystem:
     """Assembles the quasi-static hand-arm model of MODEL.md 1-4.1 from a mesh and parameters."""
 
-    def __init__(self, mesh: HandArmMesh, params: Parameters, *, skin_wrinkles: bool = True) -> None:
+    def __init__(self, mesh: HandArmMesh, params: Parameters, *, skin_wrinkles: bool = True,
+                 mean_dilatation: bool = True) -> None:
         """``skin_wrinkles=False`` gives the skin Table 2's plain linear-elastic membrane, which
-        carries compression as the CalculiX deck's shells do (the cross-check's like-for-like
-        model, docs/calculix.md); the default relaxes it to a tension field (docs/elements.md)."""
+        carries compression as the CalculiX deck's shells do, and ``mean_dilatation=False`` the
+        tissue the plain displacement tetra10 that the deck's C3D10 is (the cross-check's
+        like-for-like model, docs/calculix.md). The defaults relax the skin to a tension field and
+        give the tissue one pressure per element (docs/elements.md)."""
         self.mesh = mesh
         self.params = params
         n = len(mesh.nodes)
         self.n_nodes = n
         tissues = [MooneyRivlin.from_parameters(*(getattr(params, f"{r}_{c}") for c in _TISSUE_FIELDS))
                    for r in TISSUE_REGIONS]
-        self.solid = SolidAssembler(mesh.nodes, mesh.tets, tissues, mesh.tet_region)
+        self.solid = SolidAssembler(mesh.nodes, mesh.tets, tissues, mesh.tet_region, mean_dilatation)
         skin = WrinklingMembrane if skin_wrinkles else LinearElasticMembrane
         self.skin = MembraneAssembler(mesh.nodes, mesh.skin_tris, skin.from_parameters(
             params.skin_e_mpa, params.skin_nu, params.skin_thickness_mm))

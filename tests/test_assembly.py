@@ -205,26 +205,28 @@ def fd_tangent_error(residual, tangent: sp.spmatrix, u: np.ndarray, seed: int) -
     return max(errors)
 
 
-def test_element_tangent_matches_finite_differences() -> None:
+@pytest.mark.parametrize("mean_dilatation", [True, False])
+def test_element_tangent_matches_finite_differences(mean_dilatation: bool) -> None:
     """One curved tetra10 (edge nodes moved off the midpoints), random finite deformation."""
     nodes, tets = cube_tet10(1)
     tets = tets[:1]
     rng = np.random.default_rng(4)
     nodes = nodes.copy()
     nodes[tets[0, 4:]] += 0.03 * rng.standard_normal((6, 3))
-    solid = SolidAssembler(nodes, tets, [HAND], np.zeros(1, int))
+    solid = SolidAssembler(nodes, tets, [HAND], np.zeros(1, int), mean_dilatation=mean_dilatation)
     u = nodes @ (random_f(rng) - np.eye(3)).T + 0.02 * rng.standard_normal(nodes.shape)
     assert solid.min_jacobian(u) > 0
     _, k = solid.residual_and_tangent(u)
     assert fd_tangent_error(solid.internal_force, k, u, 1) < 1e-6
 
 
-def test_assembled_tangent_two_tissues() -> None:
+@pytest.mark.parametrize("mean_dilatation", [True, False])
+def test_assembled_tangent_two_tissues(mean_dilatation: bool) -> None:
     """Assembled tangent vs finite differences; symmetric; region stiffnesses sum to it;
     f_int is the gradient of the energy."""
     nodes, tets = cube_tet10(2, jitter=0.2)
     region = (nodes[tets[:, :4]].mean(1)[:, 0] > 0.5).astype(int)
-    solid = SolidAssembler(nodes, tets, [HAND, ARM], region)
+    solid = SolidAssembler(nodes, tets, [HAND, ARM], region, mean_dilatation=mean_dilatation)
     rng = np.random.default_rng(9)
     u = nodes @ (random_f(rng) - np.eye(3)).T + 0.02 * rng.standard_normal(nodes.shape)
     f_int, k = solid.residual_and_tangent(u)
@@ -420,7 +422,7 @@ def tet4_linear_stiffness(nodes: np.ndarray, tets4: np.ndarray, mu: float, k: fl
 
 
 def sphere_compliance_error(nodes: np.ndarray, tets: np.ndarray, mat: MooneyRivlin,
-                            linear_tet4: bool) -> float:
+                            linear_tet4: bool, mean_dilatation: bool = True) -> float:
     """Relative error of the compliance f.u against Lame's closed form.
 
     Octant, symmetry planes u_n = 0, internal pressure p on r = a, r = b free.
@@ -441,7 +443,7 @@ def sphere_compliance_error(nodes: np.ndarray, tets: np.ndarray, mat: MooneyRivl
                   np.repeat(PRESSURE * normal[:, None, :] / 3, 3, axis=1).ravel())
         used = np.unique(tets[:, :4])
     else:
-        solid = SolidAssembler(nodes, tets, [mat], np.zeros(len(tets), int))
+        solid = SolidAssembler(nodes, tets, [mat], np.zeros(len(tets), int), mean_dilatation=mean_dilatation)
         _, k = solid.residual_and_tangent(np.zeros_like(nodes))
         f = face_load(nodes, inner, lambda x, n: PRESSURE * np.sign(
             np.einsum("qfi,qfi->qf", x, n))[..., None] * n)
@@ -462,19 +464,49 @@ def tissue_with_poisson(nu: float) -> MooneyRivlin:
     return MooneyRivlin(HAND.c10_pa, HAND.c01_pa, 2 / (2 * mu0 * (1 + nu) / (3 * (1 - 2 * nu))))
 
 
+@pytest.mark.parametrize("mean_dilatation", [True, False])
 @pytest.mark.parametrize("nu", [HAND.nu0, 0.499])
-def test_no_volumetric_locking_lame_sphere(nu: float) -> None:
-    """tetra10 converges to Lame (< 1 % at h = a/4, error falling at least 2.5x from h = a/2);
-    linear tetrahedra on the same meshes lock (compliance 30-70 % too small)."""
+def test_no_volumetric_locking_lame_sphere(nu: float, mean_dilatation: bool) -> None:
+    """tetra10, mean-dilatation or not, converges to Lame (< 1 % at h = a/4, error falling at
+    least 2.5x from h = a/2); linear tetrahedra on the same meshes lock (compliance 30-70 % too small)."""
     mat = tissue_with_poisson(nu)
     assert mat.nu0 == pytest.approx(nu)
     coarse = sphere_octant_tet10(SPHERE_A / 2)
     fine = sphere_octant_tet10(SPHERE_A / 4)
-    e_coarse = sphere_compliance_error(*coarse, mat, linear_tet4=False)
-    e_fine = sphere_compliance_error(*fine, mat, linear_tet4=False)
+    e_coarse = sphere_compliance_error(*coarse, mat, linear_tet4=False, mean_dilatation=mean_dilatation)
+    e_fine = sphere_compliance_error(*fine, mat, linear_tet4=False, mean_dilatation=mean_dilatation)
     assert abs(e_fine) < 0.01
     assert abs(e_coarse) / abs(e_fine) > 2.5
     assert sphere_compliance_error(*fine, mat, linear_tet4=True) < -0.3
+
+
+def bonded_layer_modulus(n: int, mean_dilatation: bool) -> float:
+    """Apparent modulus (F / A) / (delta / t) over mu0 of a 1 x 1 x 0.5 block of Table 2 hand
+    tissue (nu0 = 0.4916) bonded to two rigid plates, compressed by delta (small strain),
+    on an n x n x n tetra10 mesh. Its sides are free, so the tissue must flow out sideways."""
+    nodes, tets = cube_tet10(n)
+    nodes = nodes * np.array([1.0, 1.0, 0.5])
+    solid = SolidAssembler(nodes, tets, [HAND], np.zeros(len(tets), int), mean_dilatation=mean_dilatation)
+    _, k = solid.residual_and_tangent(np.zeros_like(nodes))
+    top, plates = np.isclose(nodes[:, 2], 0.5), np.isclose(nodes[:, 2], 0.0) | np.isclose(nodes[:, 2], 0.5)
+    u = np.zeros(nodes.shape)
+    u[top, 2] = -1e-3
+    fixed = np.repeat(plates, 3)
+    u = u.ravel()
+    u[~fixed] = spla.spsolve(k[~fixed][:, ~fixed].tocsc(), -k[~fixed][:, fixed] @ u[fixed])
+    return -(k @ u).reshape(-1, 3)[top, 2].sum() / (1e-3 / 0.5) / HAND.mu0_pa
+
+
+def test_mean_dilatation_removes_the_volumetric_stiffening_of_a_confined_layer() -> None:
+    """The plain displacement element is too stiff on a coarse mesh of a confined, nearly
+    incompressible layer (like a finger pad between bone and handle) and converges from above;
+    the mean-dilatation element converges from below to the same limit and is already close
+    on the coarsest mesh (docs/elements.md: +15 % against -3 % at one element per half thickness)."""
+    plain = [bonded_layer_modulus(n, False) for n in (2, 4, 8)]
+    mixed = [bonded_layer_modulus(n, True) for n in (2, 4, 8)]
+    assert plain[0] > plain[1] > plain[2] > mixed[2] > mixed[1] > mixed[0]
+    assert plain[2] / mixed[2] - 1 < 0.03                   # one limit, bracketed within 3 %
+    assert plain[0] / plain[2] - 1 > 3 * (1 - mixed[0] / mixed[2])
 
 
 def test_invariant_pull_back_equals_the_expanded_material_tensor() -> None:

@@ -6,7 +6,8 @@ moves with the penalty slope more than force does). Like for like:
 
 * the model: havsim's skin here carries compression (``skin_wrinkles=False``), as the deck's
   S6 shells do (with the shipped tension-field skin havsim's fingers pressed 11 % more than
-  ccx's under the same moments in model 0.3, with this skin 6 %; docs/calculix.md);
+  ccx's under the same moments in model 0.3, with this skin 6 %; docs/calculix.md), and its
+  tissue is the plain displacement tetra10 (``mean_dilatation=False``), as the deck's C3D10 is;
 * the measure: each finger's resultant contact force (pressure and friction), the quantity ccx
   prints; its CF "normal force" is that resultant projected on a mean normal shorter than 1,
   not the integral of the pressure (``solver.export.inp.read_contact``).
@@ -35,12 +36,12 @@ pytestmark = [pytest.mark.slow,
 
 @pytest.fixture(scope="module")
 def crosscheck(tmp_path_factory):
-    """The coarse 30 N grip in havsim (compression-carrying skin) and its deck run in ccx under
-    havsim's moments: (havsim's system, its grip state, its per-finger resultant contact forces
+    """The coarse 30 N grip in havsim (compression-carrying skin, plain tetra10) and its deck run
+    in ccx under havsim's moments: (havsim's system, its grip state, its per-finger resultant contact forces
     (4,) N, ccx's (4,) N, ccx's contact read-out)."""
     request = SimulationRequest.model_validate({"grip_force_n": 30, "mesh": {"resolution": "coarse"}})
     system = HandArmSystem(build_mesh(request.hand, request.handle, request.posture, "coarse"),
-                           request.parameters(), skin_wrinkles=False)
+                           request.parameters(), skin_wrinkles=False, mean_dilatation=False)
     state = GripSolver(system, request.grip_force_n).run()
     out = tmp_path_factory.mktemp("ccx")
     run_ccx(pipeline.export_deck(request, grip_result(system, state, request)), out)

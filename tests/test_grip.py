@@ -170,13 +170,12 @@ def test_default_mesh_peaks_rise_with_force(default_sweep):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, raises=AssertionError,
-                   reason="measured 2026-12-14 (model 0.4.0): at 10 N the ring finger's peak face pressure, "
-                   "66.7 kPa, is above the index's 60.9 and the middle's 59.5 (at 5, 20 and 40 N the index "
-                   "or middle is highest); the measured Table 4 has the ring finger highest at 10 N too")
 def test_default_mesh_peaks_highest_under_index_and_middle(default_sweep):
     """Table 4's ordering in the paper's model on the default mesh: at every force the highest
-    peak is under the index or the middle finger."""
+    peak is under the index or the middle finger. Measured 2026-12-14 (model 0.5.0), index /
+    middle / ring / little: 31.9 / 33.2 / 32.9 / 21.0, 53.5 / 48.3 / 38.8 / 28.0, 78.7 / 63.1 /
+    50.9 / 43.3, 129.5 / 108.9 / 78.9 / 67.7 kPa at 5, 10, 20, 40 N. With the plain tetra10 of
+    model 0.4 the ring finger was highest at 10 N (66.7 against the index's 60.9 kPa)."""
     for force, p in _peaks(default_sweep).items():
         assert max(p, key=p.get) in ("index", "middle"), (force, p)
 
@@ -196,11 +195,12 @@ def test_trust_region_grows_after_predicted_steps_and_shrinks_after_surprises():
 
 def test_grip_converges_in_few_newton_iterations(gripped):
     """The adaptive trust region and the simplified-Newton convergence test (docs/grip.md): the
-    load steps take 46 to 49 iterations (with the fixed 0.02 rad / 0.5 mm cap the grip of model
-    0.3 took 66 before its augmentations), each augmented-Lagrangian update 4 to 7 more.
-    PARDISO's threaded factorisation is not bitwise reproducible and the 0.5 load step is the
-    hard one: 17 to 19 iterations in four runs, in a fifth it missed its 40 and was cut back once
-    (0.375, then 0.5 in 7 and 6), so one cut-back is allowed."""
+    load steps take 48 to 51 iterations (with the fixed 0.02 rad / 0.5 mm cap the grip of model
+    0.3 took 66 before its augmentations), each augmented-Lagrangian update 2 to 7 more
+    (measured, model 0.5: 18, 7-8, 9-10, 7-8, 7, then 5, 4, 3 in three runs). PARDISO's threaded
+    factorisation is not bitwise reproducible; with load steps 0.25, 0.5, 0.75, 1 the 0.5 step
+    took 8, 16, 17 or 38 iterations or was cut back (six runs), hence the 0.375 step, and one
+    cut-back is still allowed."""
     _, state = gripped
     last_load = next(i for i, s in enumerate(state.steps) if s.load_factor == 1.0)
     loads, updates = state.steps[:last_load + 1], state.steps[last_load + 1:]
@@ -215,10 +215,12 @@ def test_default_mesh_grip_converges_without_cutbacks(default_sweep):
     iterations with cut-backs at 30 N with a bare St Venant-Kirchhoff membrane); with the
     tension-field skin (docs/elements.md) every grip of 5 to 40 N converges in about as many
     iterations as the coarse mesh, every load step ending on its criteria without cut-backs,
-    and the fingers on their Table 1 shares."""
+    and the fingers on their Table 1 shares. Measured 2026-12-14 (model 0.5.0): 63 / 59 / 66 / 79
+    iterations at 5 / 10 / 20 / 40 N, 4 to 6 augmentation solves each (the coarse 30 N grip: 61
+    to 62)."""
     tol = GripSettings().force_tol_n
     for force, g in default_sweep.items():
-        assert g.newton_iterations <= 60, (force, [(s.load_factor, s.iterations) for s in g.load_steps])
+        assert g.newton_iterations <= 90, (force, [(s.load_factor, s.iterations) for s in g.load_steps])
         assert all(s.cutbacks == 0 and s.residual_norm <= tol for s in g.load_steps), (force, g.load_steps)
         forces = [g.fingers[f].contact_force_n for f in FINGERS]
         np.testing.assert_allclose(forces, ALPHA * force, rtol=2e-3)
