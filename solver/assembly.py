@@ -296,32 +296,36 @@ class SolidAssembler:
         """Theta_e = (1/V_e) int J dV (m',), the mean dilatation of each of ``elements``."""
         return (det3(f) * self.kernel.wdet[:, elements]).sum(axis=0) / self.volume[elements]
 
-    def _pressure(self, f: NDArray[np.float64], r: int) -> NDArray[np.float64] | None:
+    def _pressure(self, f: NDArray[np.float64], theta: NDArray[np.float64] | None, r: int
+                  ) -> NDArray[np.float64] | None:
         """p_e = U'(Theta_e) at the quadrature points (q, m') of region r; None if pointwise."""
-        if not self.mean_dilatation:
+        if theta is None:
             return None
-        theta = self._dilatation(f, self.region_slices[r])
         return np.broadcast_to(self.materials[r].volumetric_pressure(theta), f.shape[:2])
+
+    def _region_dilatation(self, f: NDArray[np.float64], r: int) -> NDArray[np.float64] | None:
+        """Theta_e (m',) of region r's elements, or None for the plain displacement element."""
+        return self._dilatation(f, self.region_slices[r]) if self.mean_dilatation else None
 
     def _region_stress_and_tangent(self, f: NDArray[np.float64], r: int
                                    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """S (q, m', 3, 3) and the element tangent pair blocks (P, m', 3, 3) of region r from F."""
         mat, sel = self.materials[r], self.region_slices[r]
         c = _right_cauchy_green(f)
-        pressure = self._pressure(f, r)
-        s, terms = mat.pk2_and_tangent_terms(c, pressure)
+        theta = self._region_dilatation(f, r)
+        s, terms = mat.pk2_and_tangent_terms(c, self._pressure(f, theta, r))
         ke = self.kernel.invariant_tangents(f, s, terms, sel)
-        if pressure is not None:
-            ke += self._dilatation_tangent(f, c, r)
+        if theta is not None:
+            ke += self._dilatation_tangent(f, c, theta, r)
         return s, ke
 
-    def _dilatation_tangent(self, f: NDArray[np.float64], c: NDArray[np.float64], r: int
-                            ) -> NDArray[np.float64]:
+    def _dilatation_tangent(self, f: NDArray[np.float64], c: NDArray[np.float64],
+                            theta: NDArray[np.float64], r: int) -> NDArray[np.float64]:
         """Pair blocks (P, m', 3, 3) of U''(Theta_e) / V_e b_e b_e^T, the stiffness of the element's
         pressure: b_ai = d(int J dV)/du_ai = int J F^-T_iL G_aL dV (``_Kernel.forces`` with S = J C^-1)."""
         sel = self.region_slices[r]
         b = self.kernel.forces(f, det3(f)[..., None, None] * inv3(c), sel)       # (k, m', 3)
-        coef = self.materials[r].volumetric_modulus(self._dilatation(f, sel)) / self.volume[sel]
+        coef = self.materials[r].volumetric_modulus(theta) / self.volume[sel]
         first, second = self.pattern.pairs.T
         return ((self.pattern.pair_weight[:, None] * coef)[:, :, None, None]
                 * b[first][:, :, :, None] * b[second][:, :, None, :])
@@ -331,7 +335,8 @@ class SolidAssembler:
         f = self._checked_gradient(u)
         s = np.empty_like(f)
         for r, (mat, sel) in enumerate(zip(self.materials, self.region_slices)):
-            s[:, sel] = mat.pk2(_right_cauchy_green(f[:, sel]), self._pressure(f[:, sel], r))
+            fr = f[:, sel]
+            s[:, sel] = mat.pk2(_right_cauchy_green(fr), self._pressure(fr, self._region_dilatation(fr, r), r))
         return self.pattern.vector(self.kernel.forces(f, s))
 
     def energy(self, u: NDArray[np.float64]) -> float:
@@ -348,10 +353,11 @@ class SolidAssembler:
         mat, sel = self.materials[r], self.region_slices[r]
         wdet = self.kernel.wdet[:, sel]
         c = _right_cauchy_green(f)
-        if not self.mean_dilatation:
+        theta = self._region_dilatation(f, r)
+        if theta is None:
             return float(np.sum(mat.strain_energy_density(c) * wdet))
         return float(np.sum(mat.isochoric_energy_density(c) * wdet)
-                     + np.sum(mat.volumetric_energy(self._dilatation(f, sel)) * self.volume[sel]))
+                     + np.sum(mat.volumetric_energy(theta) * self.volume[sel]))
 
     def stiffness_of_region(self, u: NDArray[np.float64], region_index: int) -> sp.csr_matrix:
         """Tangent (3n, 3n) of the elements of region ``region_index`` only (Rayleigh beta K
