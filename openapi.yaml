@@ -1403,7 +1403,7 @@ components:
           type: string
           title: Parameter Set
           description: Name of a shipped parameter set
-          default: havsim2026
+          default: havsim2026_pressure
         overrides:
           additionalProperties:
             type: number

@@ -1,9 +1,10 @@
 """Benchmark of the grip step per mesh resolution, and of linear solvers on its tangent.
 
-    .venv/bin/python bench/bench_grip.py [coarse default fine]
+    .venv/bin/python bench/bench_grip.py [coarse default fine] [coarse:wang2022 ...]
 
-Each resolution runs in its own process so peak memory (max RSS) is per resolution. Prints a
-Markdown table to paste into docs/benchmarks.md with the machine and date.
+Each resolution runs in its own process so peak memory (max RSS) is per resolution; ``RES:SET``
+runs it with the parameter set SET instead of the default one (to compare two sets in one run).
+Prints a Markdown table to paste into docs/benchmarks.md with the machine and date.
 """
 
 from __future__ import annotations
@@ -17,13 +18,16 @@ import numpy as np
 import scipy.sparse.linalg as spla
 
 
-def _one(resolution: str) -> dict:
+def _one(token: str) -> dict:
     from solver.grip import GripSolver
     from solver.mesh import build_mesh
+    from solver.parameters import DEFAULT_SET
     from solver.request import SimulationRequest
     from solver.system import HandArmSystem
 
-    req = SimulationRequest.model_validate({"grip_force_n": 30, "mesh": {"resolution": resolution}})
+    resolution, _, pset = token.partition(":")
+    req = SimulationRequest.model_validate({"grip_force_n": 30, "mesh": {"resolution": resolution},
+                                            "materials": {"parameter_set": pset or DEFAULT_SET}})
     t0 = time.perf_counter()
     mesh = build_mesh(req.hand, req.handle, req.posture, resolution)
     t_mesh = time.perf_counter() - t0
@@ -32,7 +36,7 @@ def _one(resolution: str) -> dict:
     state = GripSolver(system, 30.0).run()
     t_grip = time.perf_counter() - t1
     solvers = _linear_solvers(state.evaluation.tangent)
-    return {"resolution": resolution, "nodes": len(mesh.nodes), "tets": len(mesh.tets), "dofs": system.n_dof,
+    return {"resolution": f"{resolution} ({req.materials.parameter_set})", "nodes": len(mesh.nodes), "tets": len(mesh.tets), "dofs": system.n_dof,
             "mesh_s": t_mesh, "grip_s": t_grip, "newton_iterations": state.iterations,
             "max_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, "solvers": solvers}
 

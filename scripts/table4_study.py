@@ -26,7 +26,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from validate import FORCES_N, HELD_OUT_N, grip_body, mape, peaks_kpa  # noqa: E402
 
-from solver import MODEL_VERSION, pipeline  # noqa: E402
+from solver import MODEL_VERSION, parameters, pipeline  # noqa: E402
 from solver.grip import GripSettings  # noqa: E402
 from solver.request import SimulationRequest  # noqa: E402
 
@@ -62,7 +62,7 @@ def markdown(rows: list[dict]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--parameter-set", default="havsim2026")
+    ap.add_argument("--parameter-set", default=parameters.DEFAULT_SET)
     ap.add_argument("--resolution", default="coarse")
     ap.add_argument("--variant", action="append", type=json.loads, required=True,
                     help="parameter overrides as a JSON object; repeat for each variant")

@@ -1,7 +1,8 @@
 """Model parameters: the paper's Table 2 and MODEL.md section 3, as named, versioned sets.
 
 A parameter set is a JSON file in ``solver/parameter_sets/`` (``wang2022`` is the paper's
-calibrated column and the default, ``wu2017`` the Wu et al. (2017) column). Values are stored in
+calibrated column, ``wu2017`` the Wu et al. (2017) column, ``havsim2026`` and
+``havsim2026_pressure`` havsim's calibrations on its own geometry, the latter the default). Values are stored in
 the units their field names state; ``si()`` accessors convert where the solver needs SI.
 Calibration (MODEL.md section 5) writes new files of the same shape.
 """
@@ -15,7 +16,7 @@ from pathlib import Path
 from pydantic import BaseModel, ConfigDict, Field
 
 PARAMETER_SET_DIR = Path(__file__).with_name("parameter_sets")
-DEFAULT_SET = "havsim2026"
+DEFAULT_SET = "havsim2026_pressure"
 """The set a request uses unless it names another (docs/calibration.md says why this one)."""
 
 

@@ -20,10 +20,18 @@ pytestmark = [pytest.mark.slow,
               pytest.mark.skipif(shutil.which("ccx") is None, reason="Debian's calculix-ccx is not installed")]
 
 
+CROSSCHECK_SET = "havsim2026"
+"""The set the cross-check runs with: Eq. (1)'s Mooney-Rivlin tissue. With the default set's
+strain-stiffening tissue (``havsim2026_pressure``, C20 81.7 kPa on a small-strain modulus half as
+large) ccx 2.20 stops on the coarse deck with "too many cutbacks" (2026-12-20, docs/calculix.md);
+its POLYNOMIAL N=2 card itself is checked on one element in ``tests/test_export.py``."""
+
+
 @pytest.fixture(scope="module")
 def coarse(tmp_path_factory):
     """The coarse 30 N grip in havsim and its deck in ccx under havsim's moments."""
-    request = SimulationRequest.model_validate({"grip_force_n": 30, "mesh": {"resolution": "coarse"}})
+    request = SimulationRequest.model_validate({"grip_force_n": 30, "mesh": {"resolution": "coarse"},
+                                                "materials": {"parameter_set": CROSSCHECK_SET}})
     return crosscheck(request, tmp_path_factory.mktemp("ccx"))
 
 

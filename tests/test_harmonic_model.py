@@ -66,8 +66,9 @@ def test_high_frequency_isolation_of_the_arm(model):
 
 
 @pytest.mark.xfail(strict=True, reason="the shoulder point lies 18 mm from the shoulder's ground springs, "
-                   "which move with the base and, at havsim2026's calibrated 309 kN/m, carry it along: rss 0.502 "
-                   "at 200 Hz falling to 0.22 at 500 Hz (docs/harmonic.md)")
+                   "which move with the base and, at havsim2026's calibrated 309 kN/m (kept by the default "
+                   "havsim2026_pressure), carry it along: rss 0.505 at 200 Hz falling to 0.21 at 500 Hz "
+                   "(0.502 and 0.22 with havsim2026; docs/harmonic.md)")
 def test_high_frequency_isolation_at_the_shoulder(model):
     *_, reduced = model
     rss = excitation.rss_transmissibility(reduced.transfer)
@@ -81,9 +82,9 @@ def test_low_frequency_limit_of_the_rss(model):
 
 
 @pytest.mark.xfail(strict=True, reason="the lowest mode, the elbow swinging sideways (x) about the "
-                   "shoulder-hand line, lies at 2.6 Hz with havsim2026 (1.6 Hz with wang2022) and lifts the "
-                   "same-axis x transmissibility at 1 Hz to 1.20 at upper arm and forearm (rss 1.08; "
-                   "docs/harmonic.md)")
+                   "shoulder-hand line, lies at 2.6 Hz with the default set, whose arm part is havsim2026's (1.6 Hz "
+                   "with wang2022), and lifts the same-axis x transmissibility at 1 Hz to 1.20 / 1.21 at upper "
+                   "arm and forearm (rss 1.08; docs/harmonic.md)")
 def test_low_frequency_limit_per_axis(model):
     *_, reduced = model
     T = excitation.transmissibility(reduced.transfer)

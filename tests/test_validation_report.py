@@ -35,3 +35,17 @@ def test_table4_rows_and_held_out_row():
     lines = validate.table4(sets, pressures)
     assert any(line.startswith("| 20 (held out) |") for line in lines)
     assert lines[-2].endswith("| 0.0 % |") and lines[-1].endswith("| 0.0 % |")
+
+
+def test_a_stored_result_is_reused_only_for_the_same_request_and_mesh():
+    """``--reuse`` keeps the report's coarse probe for its own request on this machine's mesh,
+    and recomputes it for another request, another parameter-set version or another mesh."""
+    stored = validate.SimulationResult.model_validate_json(
+        (validate.OUT / "results" / f"probe-{validate.parameters.DEFAULT_SET}-coarse-30N.json").read_text())
+    request = stored.request
+    assert validate._still_valid(stored, request)
+    assert not validate._still_valid(stored, request.model_copy(update={"grip_force_n": 31.0}))
+    other_version = stored.provenance.model_copy(update={"parameter_set_version": "0"})
+    assert not validate._still_valid(stored.model_copy(update={"provenance": other_version}), request)
+    other_mesh = stored.provenance.model_copy(update={"node_count": stored.provenance.node_count + 1})
+    assert not validate._still_valid(stored.model_copy(update={"provenance": other_mesh}), request)
