@@ -56,6 +56,7 @@ SENSITIVITY_STEP = 1.10
 SENSITIVITY_GROUPS = {
     "hand tissue C10, C01": ("hand_tissue_c10_kpa", "hand_tissue_c01_kpa"),
     "hand tissue C20": ("hand_tissue_c20_kpa",),
+    "hand tissue C30": ("hand_tissue_c30_kpa",),
     "arm tissue C10, C01": ("arm_tissue_c10_kpa", "arm_tissue_c01_kpa"),
     "wrist, elbow, shoulder stiffness": ("wrist_joint_stiffness_n_m_per_rad", "elbow_joint_stiffness_n_m_per_rad",
                                          "shoulder_joint_stiffness_n_m_per_rad"),

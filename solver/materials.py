@@ -52,25 +52,28 @@ class InvariantTangent:
 
 @dataclass(frozen=True)
 class MooneyRivlin:
-    """Compressible Mooney-Rivlin solid in the Abaqus form of Eq. (1), SI units, with an
-    optional strain-stiffening C20 term (Abaqus ``POLYNOMIAL, N=2`` with C11 = C02 = 0).
+    """Compressible Mooney-Rivlin solid in the Abaqus form of Eq. (1), SI units, with optional
+    strain-stiffening terms C20 and C30 in I1bar (Abaqus ``POLYNOMIAL, N=2`` or ``N=3`` with the
+    mixed and I2bar terms of higher order zero; with C01 = 0 it is Yeoh's law).
 
-    W = C10 (I1bar - 3) + C20 (I1bar - 3)^2 + C01 (I2bar - 3) + (J - 1)^2 / D1, with
-    I1bar = J^(-2/3) I1, I2bar = J^(-4/3) I2, J = det F. Small-strain limits:
-    mu0 = 2 (C10 + C01), K0 = 2 / D1 (C20 only stiffens at finite strain). C20 = 0 is Eq. (1).
+    W = C10 (I1bar - 3) + C20 (I1bar - 3)^2 + C30 (I1bar - 3)^3 + C01 (I2bar - 3) + (J - 1)^2 / D1,
+    with I1bar = J^(-2/3) I1, I2bar = J^(-4/3) I2, J = det F. Small-strain limits:
+    mu0 = 2 (C10 + C01), K0 = 2 / D1 (C20 and C30 only stiffen at finite strain, C30 later and
+    more steeply). C20 = C30 = 0 is Eq. (1).
     """
 
     c10_pa: float
     c01_pa: float
     d1_per_pa: float
     c20_pa: float = 0.0
+    c30_pa: float = 0.0
 
     @classmethod
     def from_parameters(cls, c10_kpa: float, c01_kpa: float, d1_per_mpa: float,
-                        c20_kpa: float = 0.0) -> MooneyRivlin:
-        """From Table 2 units: C10, C01, C20 in kPa, D1 in 1/MPa (MODEL.md 2)."""
+                        c20_kpa: float = 0.0, c30_kpa: float = 0.0) -> MooneyRivlin:
+        """From Table 2 units: C10, C01, C20, C30 in kPa, D1 in 1/MPa (MODEL.md 2)."""
         return cls(c10_pa=1e3 * c10_kpa, c01_pa=1e3 * c01_kpa, d1_per_pa=1e-6 * d1_per_mpa,
-                   c20_pa=1e3 * c20_kpa)
+                   c20_pa=1e3 * c20_kpa, c30_pa=1e3 * c30_kpa)
 
     @property
     def mu0_pa(self) -> float:
@@ -92,11 +95,12 @@ class MooneyRivlin:
         return self.isochoric_energy_density(c) + self.volumetric_energy(np.sqrt(det3(c)))
 
     def isochoric_energy_density(self, c: NDArray[np.float64]) -> NDArray[np.float64]:
-        """W_iso = C10 (I1bar - 3) + C20 (I1bar - 3)^2 + C01 (I2bar - 3) (...), the part of Eq. (1)
-        that does not change with volume."""
+        """W_iso = C10 (I1bar - 3) + C20 (I1bar - 3)^2 + C30 (I1bar - 3)^3 + C01 (I2bar - 3) (...),
+        the part of Eq. (1) that does not change with volume."""
         i1, i2, i3 = _invariants(c)
         f1 = i1 * i3 ** (-1.0 / 3.0) - 3.0
-        return self.c10_pa * f1 + self.c20_pa * f1 ** 2 + self.c01_pa * (i2 * i3 ** (-2.0 / 3.0) - 3.0)
+        return ((self.c10_pa + (self.c20_pa + self.c30_pa * f1) * f1) * f1
+                + self.c01_pa * (i2 * i3 ** (-2.0 / 3.0) - 3.0))
 
     def volumetric_energy(self, j: NDArray[np.float64]) -> NDArray[np.float64]:
         """U(J) = (J - 1)^2 / D1, the volumetric part of Eq. (1)."""
@@ -111,8 +115,14 @@ class MooneyRivlin:
         return np.full_like(np.asarray(j, dtype=float), 2.0 / self.d1_per_pa)
 
     def _g1(self, i1: NDArray[np.float64], i3: NDArray[np.float64]) -> NDArray[np.float64]:
-        """dW/dI1bar = C10 + 2 C20 (I1bar - 3) (...): the C10 of a Mooney-Rivlin solid at this strain."""
-        return self.c10_pa + 2.0 * self.c20_pa * (i1 * i3 ** (-1.0 / 3.0) - 3.0)
+        """dW/dI1bar = C10 + 2 C20 (I1bar - 3) + 3 C30 (I1bar - 3)^2 (...): the C10 of a
+        Mooney-Rivlin solid at this strain."""
+        f1 = i1 * i3 ** (-1.0 / 3.0) - 3.0
+        return self.c10_pa + (2.0 * self.c20_pa + 3.0 * self.c30_pa * f1) * f1
+
+    def _g11(self, i1: NDArray[np.float64], i3: NDArray[np.float64]) -> NDArray[np.float64]:
+        """d2W/dI1bar2 = 2 C20 + 6 C30 (I1bar - 3) (...)."""
+        return 2.0 * self.c20_pa + 6.0 * self.c30_pa * (i1 * i3 ** (-1.0 / 3.0) - 3.0)
 
     def _w3(self, i1: NDArray[np.float64], i2: NDArray[np.float64], i3: NDArray[np.float64],
             pressure: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -167,7 +177,8 @@ class MooneyRivlin:
         volumetric parts are p / (2 J) and (U'' - p / J) / (4 J^2).
 
         W is written in the invariants (I1, I2, I3) of C with partials W_a, W_ab; with
-        g1 = C10 + 2 C20 (I1bar - 3) and g11 = 2 C20 (the first two derivatives in I1bar):
+        g1 = C10 + 2 C20 (I1bar - 3) + 3 C30 (I1bar - 3)^2 and g11 = 2 C20 + 6 C30 (I1bar - 3)
+        (the first two derivatives in I1bar):
         W_1 = g1 I3^(-1/3), W_2 = C01 I3^(-2/3), W_11 = g11 I3^(-2/3),
         W_3 = -g1 I1 I3^(-4/3)/3 - 2 C01 I2 I3^(-5/3)/3 + (J - 1)/(D1 J),
         W_13 = -g1 I3^(-4/3)/3 - g11 I1 I3^(-5/3)/3, W_23 = -2 C01 I3^(-5/3)/3,
@@ -187,7 +198,7 @@ class MooneyRivlin:
             p, k = self.volumetric_pressure(j), self.volumetric_modulus(j)
         else:
             p, k = pressure, 0.0
-        g1, g11, c01 = self._g1(i1, i3), 2.0 * self.c20_pa, self.c01_pa
+        g1, g11, c01 = self._g1(i1, i3), self._g11(i1, i3), self.c01_pa
         w2 = c01 * i3 ** (-2.0 / 3.0)
         w3 = self._w3(i1, i2, i3, p)
         w11 = g11 * i3 ** (-2.0 / 3.0)

@@ -26,15 +26,18 @@ class Parameters(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     # Soft tissue, Mooney-Rivlin in the Abaqus form of Eq. (1); D1 in 1/MPa (MODEL.md 2).
-    # C20 (I1bar - 3)^2 stiffens it at finite strain (solver.materials.MooneyRivlin); 0 is Eq. (1).
+    # C20 (I1bar - 3)^2 and C30 (I1bar - 3)^3 stiffen it at finite strain
+    # (solver.materials.MooneyRivlin); 0 is Eq. (1).
     hand_tissue_c10_kpa: float = Field(gt=0)
     hand_tissue_c01_kpa: float = Field(ge=0)
     hand_tissue_c20_kpa: float = Field(default=0.0, ge=0)
+    hand_tissue_c30_kpa: float = Field(default=0.0, ge=0)
     hand_tissue_d1_per_mpa: float = Field(gt=0)
     hand_tissue_density_kg_m3: float = Field(gt=0)
     arm_tissue_c10_kpa: float = Field(gt=0)
     arm_tissue_c01_kpa: float = Field(ge=0)
     arm_tissue_c20_kpa: float = Field(default=0.0, ge=0)
+    arm_tissue_c30_kpa: float = Field(default=0.0, ge=0)
     arm_tissue_d1_per_mpa: float = Field(gt=0)
     arm_tissue_density_kg_m3: float = Field(gt=0)
     # Skin: linear elastic membrane on the outer surface (Table 2).

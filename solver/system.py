@@ -30,7 +30,7 @@ from solver.parameters import Parameters
 from solver.result import FINGERS
 from solver.rigid import RigidBodies
 
-_TISSUE_FIELDS = ("c10_kpa", "c01_kpa", "d1_per_mpa", "c20_kpa")
+_TISSUE_FIELDS = ("c10_kpa", "c01_kpa", "d1_per_mpa", "c20_kpa", "c30_kpa")
 """A tissue region's parameters in the order of ``MooneyRivlin.from_parameters``."""
 
 SELF_CONTACT_PAIRS = (("thumb", "index"), ("index", "middle"), ("middle", "ring"), ("ring", "little"))

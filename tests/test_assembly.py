@@ -509,18 +509,20 @@ def test_mean_dilatation_removes_the_volumetric_stiffening_of_a_confined_layer()
     assert plain[0] / plain[2] - 1 > 3 * (1 - mixed[0] / mixed[2])
 
 
-def test_invariant_pull_back_equals_the_expanded_material_tensor() -> None:
+@pytest.mark.parametrize("mat", [HAND, MooneyRivlin.from_parameters(1.9, 3.4, 3.2, c20_kpa=5.0, c30_kpa=8.0)],
+                         ids=["table2", "stiffening"])
+def test_invariant_pull_back_equals_the_expanded_material_tensor(mat: MooneyRivlin) -> None:
     """The closed-form pull-back of the Mooney-Rivlin terms (``invariant_tangents``) against the
     generic pull-back of the expanded CC (``tangents``) at a finite deformation, and the data
     form of the tangent on the fixed pattern at two states."""
     nodes, tets = cube_tet10(2, jitter=0.2)
-    solid = SolidAssembler(nodes, tets, [HAND], np.zeros(len(tets), int))
+    solid = SolidAssembler(nodes, tets, [mat], np.zeros(len(tets), int))
     rng = np.random.default_rng(12)
     u = nodes @ (random_f(rng) - np.eye(3)).T + 0.02 * rng.standard_normal(nodes.shape)
     f = solid.kernel.deformation_gradient(u)
     c = np.einsum("...ji,...jk->...ik", f, f)
-    s, cc = HAND.pk2_and_tangent(c)
-    s_terms, terms = HAND.pk2_and_tangent_terms(c)
+    s, cc = mat.pk2_and_tangent(c)
+    s_terms, terms = mat.pk2_and_tangent_terms(c)
     np.testing.assert_array_equal(s, s_terms)
     expanded = solid.kernel.tangents(f, s, cc)
     closed = solid.kernel.invariant_tangents(f, s, terms)

@@ -227,29 +227,31 @@ def test_deck_materials_springs_and_loads_are_in_si(lever: HandArmMesh) -> None:
 # CalculiX runs
 # ---------------------------------------------------------------------------------------------
 
-def _mooney_rivlin_cauchy(f: np.ndarray, c10: float, c01: float, d1: float, c20: float = 0.0) -> np.ndarray:
-    """Cauchy stress of the Abaqus Mooney-Rivlin form, Eq. (1), with a C20 (I1bar - 3)^2 term,
-    for deformation gradient f: C10 becomes dW/dI1bar = C10 + 2 C20 (I1bar - 3)."""
+def _mooney_rivlin_cauchy(f: np.ndarray, c10: float, c01: float, d1: float, c20: float = 0.0,
+                          c30: float = 0.0) -> np.ndarray:
+    """Cauchy stress of the Abaqus Mooney-Rivlin form, Eq. (1), with C20 (I1bar - 3)^2 and
+    C30 (I1bar - 3)^3 terms, for deformation gradient f: C10 becomes
+    dW/dI1bar = C10 + 2 C20 (I1bar - 3) + 3 C30 (I1bar - 3)^2."""
     j = np.linalg.det(f)
     bbar = j ** (-2.0 / 3.0) * f @ f.T
     i1 = np.trace(bbar)
-    s = (c10 + 2.0 * c20 * (i1 - 3.0) + i1 * c01) * bbar - c01 * bbar @ bbar
+    s = (c10 + 2.0 * c20 * (i1 - 3.0) + 3.0 * c30 * (i1 - 3.0) ** 2 + i1 * c01) * bbar - c01 * bbar @ bbar
     dev = s - np.trace(s) / 3.0 * np.eye(3)
     return 2.0 / j * dev + 2.0 / d1 * (j - 1.0) * np.eye(3)
 
 
 @needs_ccx
-@pytest.mark.parametrize("c20_kpa", [0.0, 20.0])
+@pytest.mark.parametrize(("c20_kpa", "c30_kpa"), [(0.0, 0.0), (20.0, 0.0), (20.0, 200.0)])
 def test_deck_material_matches_homogeneous_deformation_closed_form(lever: HandArmMesh, tmp_path,
-                                                                   c20_kpa: float) -> None:
+                                                                   c20_kpa: float, c30_kpa: float) -> None:
     """One C3D10 with every node on x = F X, the deck's hand-tissue card (MOONEY-RIVLIN, or
-    POLYNOMIAL N=2 with a C20 term): the nodal reactions give the Cauchy stress by the virial
-    identity sum_i RF_i x_i^T = sigma v."""
+    POLYNOMIAL N=2 with a C20 term, N=3 with a C30 term): the nodal reactions give the Cauchy
+    stress by the virial identity sum_i RF_i x_i^T = sigma v."""
     import re
 
     from solver.export.inp import last_dat_results, run_ccx
 
-    deck = _deck(lever, 0.0, hand_tissue_c20_kpa=c20_kpa)
+    deck = _deck(lever, 0.0, hand_tissue_c20_kpa=c20_kpa, hand_tissue_c30_kpa=c30_kpa)
     material = re.search(r"\*MATERIAL, NAME=M_HAND_TISSUE\n.*?(?=\*SOLID SECTION)", deck,
                          flags=re.S).group(0)
     verts = 0.01 * np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], float)
@@ -271,7 +273,7 @@ def test_deck_material_matches_homogeneous_deformation_closed_form(lever: HandAr
     x = x0 + u
     volume = np.linalg.det(f) * 1e-6 / 6.0
     sigma_ccx = np.einsum("ni,nj->ij", rf, x) / volume
-    sigma = _mooney_rivlin_cauchy(f, 1.9e3, 3.4e3, 3.2e-6, 1e3 * c20_kpa)
+    sigma = _mooney_rivlin_cauchy(f, 1.9e3, 3.4e3, 3.2e-6, 1e3 * c20_kpa, 1e3 * c30_kpa)
     np.testing.assert_allclose(sigma_ccx, sigma, rtol=0, atol=1e-5 * np.abs(sigma).max())
 
 

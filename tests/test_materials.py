@@ -18,6 +18,7 @@ from solver.materials import LinearElasticMembrane, MooneyRivlin, WrinklingMembr
 
 HAND = MooneyRivlin.from_parameters(c10_kpa=1.9, c01_kpa=3.4, d1_per_mpa=3.2)   # Table 2
 STIFFENING = MooneyRivlin.from_parameters(c10_kpa=1.9, c01_kpa=3.4, d1_per_mpa=3.2, c20_kpa=5.0)
+CUBIC = MooneyRivlin.from_parameters(c10_kpa=1.9, c01_kpa=3.4, d1_per_mpa=3.2, c20_kpa=5.0, c30_kpa=8.0)
 ARM = MooneyRivlin.from_parameters(c10_kpa=1.5, c01_kpa=3.3, d1_per_mpa=3.6)
 
 
@@ -37,7 +38,7 @@ def test_table2_units_and_small_strain_moduli() -> None:
     assert ARM.nu0 == pytest.approx(0.49, abs=0.005)
 
 
-@pytest.mark.parametrize("mat", [HAND, ARM, STIFFENING])
+@pytest.mark.parametrize("mat", [HAND, ARM, STIFFENING, CUBIC])
 def test_small_strain_limit_is_isotropic_linear_elasticity(mat: MooneyRivlin) -> None:
     """At C = 1 the tangent is K0 1x1 + 2 mu0 (II - 1x1/3), and S(small eps) = that : eps."""
     eye = np.eye(3)
@@ -59,7 +60,7 @@ def uniaxial_closed_form(mat: MooneyRivlin, stretch: float) -> tuple[float, floa
     """Lateral stretch mu and axial Cauchy stress of compressible uniaxial stress.
 
     F = diag(l, m, m), J = l m^2, a = J^(-2/3) l^2, b = J^(-2/3) m^2 (Bbar = diag(a, b, b)).
-    With g1 = C10 + 2 C20 (I1bar - 3), I1bar = a + 2 b:
+    With g1 = C10 + 2 C20 (I1bar - 3) + 3 C30 (I1bar - 3)^2, I1bar = a + 2 b:
     T = (g1 + C01 I1bar) Bbar - C01 Bbar^2 = diag(t1, t2, t2) with t1 - t2 = (a - b)(g1 + C01 b),
     so sigma_11 = (4/3J)(a - b)(g1 + C01 b) + p and sigma_22 = -(2/3J)(a - b)(g1 + C01 b) + p,
     p = 2 (J - 1)/D1. The lateral stretch solves sigma_22 = 0; then
@@ -68,7 +69,8 @@ def uniaxial_closed_form(mat: MooneyRivlin, stretch: float) -> tuple[float, floa
     def parts(m: float) -> tuple[float, float, float]:
         j = stretch * m * m
         a, b = j ** (-2 / 3) * stretch ** 2, j ** (-2 / 3) * m ** 2
-        g1 = mat.c10_pa + 2 * mat.c20_pa * (a + 2 * b - 3)
+        x = a + 2 * b - 3
+        g1 = mat.c10_pa + 2 * mat.c20_pa * x + 3 * mat.c30_pa * x ** 2
         return j, (a - b) * (g1 + mat.c01_pa * b), 2 * (j - 1) / mat.d1_per_pa
 
     def lateral(m: float) -> float:
@@ -80,7 +82,7 @@ def uniaxial_closed_form(mat: MooneyRivlin, stretch: float) -> tuple[float, floa
     return m, 2 / j * dev
 
 
-@pytest.mark.parametrize("mat", [HAND, STIFFENING])
+@pytest.mark.parametrize("mat", [HAND, STIFFENING, CUBIC])
 @pytest.mark.parametrize("stretch", [0.6, 0.85, 1.2, 1.8])
 def test_uniaxial_tension_and_compression(mat: MooneyRivlin, stretch: float) -> None:
     m, sigma11 = uniaxial_closed_form(mat, stretch)
@@ -88,22 +90,23 @@ def test_uniaxial_tension_and_compression(mat: MooneyRivlin, stretch: float) -> 
     assert sigma[0, 0] == pytest.approx(sigma11, rel=1e-9)
     assert np.abs(sigma[1:, 1:]).max() < 1e-8 * abs(sigma11)
     assert np.abs(sigma - np.diag(np.diag(sigma))).max() < 1e-10 * abs(sigma11)
-    # Nearly incompressible: J stays within about (1 - 2 nu0) of 1, far from the
-    # incompressible m = stretch^(-1/2) only by the bulk compliance.
-    assert abs(stretch * m * m - 1) < 0.05
+    # The mean stress sigma_11 / 3 is the pressure 2 (J - 1) / D1: the volume changes by
+    # sigma_11 / (3 K0), so the tissue is nearly incompressible while |sigma_11| << K0.
+    j = stretch * m * m
+    assert np.trace(sigma) / 3 == pytest.approx(2 * (j - 1) / mat.d1_per_pa, rel=1e-8)
     assert np.sign(sigma11) == np.sign(stretch - 1)
 
 
-@pytest.mark.parametrize("mat", [HAND, STIFFENING])
+@pytest.mark.parametrize("mat", [HAND, STIFFENING, CUBIC])
 @pytest.mark.parametrize("gamma", [0.1, 0.5, 1.0])
 def test_simple_shear(mat: MooneyRivlin, gamma: float) -> None:
     """F = 1 + gamma e1 x e2, J = 1, Bbar = B, I1bar = 3 + gamma^2. From the formula above, with
-    c10 = g1 = C10 + 2 C20 gamma^2: sigma_12 = 2 (c10 + C01) gamma, N1 = sigma_11 - sigma_22 =
+    c10 = g1 = C10 + 2 C20 gamma^2 + 3 C30 gamma^4: sigma_12 = 2 (c10 + C01) gamma, N1 = sigma_11 - sigma_22 =
     2 (c10 + C01) gamma^2, N2 = sigma_22 - sigma_33 = -2 C01 gamma^2, sigma_33 = (2/3) gamma^2 (C01 - c10)."""
     f = np.eye(3)
     f[0, 1] = gamma
     sigma = cauchy(mat, f)
-    c10, c01 = mat.c10_pa + 2 * mat.c20_pa * gamma ** 2, mat.c01_pa
+    c10, c01 = mat.c10_pa + 2 * mat.c20_pa * gamma ** 2 + 3 * mat.c30_pa * gamma ** 4, mat.c01_pa
     assert sigma[0, 1] == pytest.approx(2 * (c10 + c01) * gamma, rel=1e-10)
     assert sigma[0, 0] - sigma[1, 1] == pytest.approx(2 * (c10 + c01) * gamma ** 2, rel=1e-9)
     assert sigma[1, 1] - sigma[2, 2] == pytest.approx(-2 * c01 * gamma ** 2, rel=1e-9)
@@ -117,7 +120,7 @@ def random_c(rng: np.random.Generator, scale: float = 0.3) -> np.ndarray:
     return f.T @ f
 
 
-@pytest.mark.parametrize("mat", [HAND, STIFFENING])
+@pytest.mark.parametrize("mat", [HAND, STIFFENING, CUBIC])
 def test_pk2_is_derivative_of_energy_and_tangent_of_pk2(mat: MooneyRivlin) -> None:
     """S = 2 dW/dC and CC = 2 dS/dC by central differences (symmetric perturbations)."""
     rng = np.random.default_rng(11)

@@ -10,7 +10,7 @@ the choices and pitfalls):
 
 * tissue: C3D10 elements, one ELSET per region of ``TISSUE_REGIONS``, ``*HYPERELASTIC,
   MOONEY-RIVLIN`` with C10, C01 in Pa and D1 in 1/Pa (Eq. (1), MODEL.md 2), or ``POLYNOMIAL,
-  N=2`` where the set gives a C20 term, densities;
+  N=2`` or ``N=3`` where the set gives a C20 or C30 term, densities;
 * skin: S6 shells on ``HandArmMesh.skin_tris`` (the same nodes as the tissue faces, midsurface
   on the tissue surface), linear elastic, thickness ``skin_thickness_mm``;
 * bones: ``*RIGID BODY, NSET=<tied nodes and joint points>, REF NODE, ROT NODE``, the reference
@@ -324,16 +324,22 @@ def _element_cards(mesh: HandArmMesh, num: _Numbering) -> str:
 
 
 def _hyperelastic_card(p: Parameters, region: str) -> str:
-    """A tissue's ``*HYPERELASTIC`` card in SI: Eq. (1) as MOONEY-RIVLIN, or with a C20 term as
-    POLYNOMIAL N=2 (C10, C01, C20, C11, C02, D1, D2 on one line; C11 = C02 = 0). ccx 2.20
-    divides by D2 (D2 = 0 gave a pressure 2500 times too large), so D2 is written so large
-    that its (J - 1)^4 / D2 term vanishes."""
-    c10, c01, c20 = (getattr(p, f"{region}_{c}_kpa") * 1e3 for c in ("c10", "c01", "c20"))
+    """A tissue's ``*HYPERELASTIC`` card in SI: Eq. (1) as MOONEY-RIVLIN, or with stiffening
+    terms as POLYNOMIAL N=2 (C10, C01, C20, C11, C02, D1, D2 on one line) or N=3 (C10, C01, C20,
+    C11, C02, C30, C21, C12 on the first line, C03, D1, D2, D3 on the second), the mixed and
+    I2bar terms above first order zero. ccx 2.20 divides by D2 (D2 = 0 gave a pressure 2500
+    times too large), so D2 and D3 are written so large that their (J - 1)^4 and (J - 1)^6
+    terms vanish."""
+    c10, c01, c20, c30 = (getattr(p, f"{region}_{c}_kpa") * 1e3 for c in ("c10", "c01", "c20", "c30"))
     d1 = getattr(p, f"{region}_d1_per_mpa") * 1e-6
-    if c20 == 0:
+    if c20 == c30 == 0:
         return f"*HYPERELASTIC, MOONEY-RIVLIN\n{_real(c10)}, {_real(c01)}, {_real(d1)}\n"
-    values = ", ".join(_real(v) for v in (c10, c01, c20, 0.0, 0.0, d1, 1e30))
-    return f"*HYPERELASTIC, POLYNOMIAL, N=2\n{values}\n"
+    if c30 == 0:
+        values = ", ".join(_real(v) for v in (c10, c01, c20, 0.0, 0.0, d1, 1e30))
+        return f"*HYPERELASTIC, POLYNOMIAL, N=2\n{values}\n"
+    first = ", ".join(_real(v) for v in (c10, c01, c20, 0.0, 0.0, c30, 0.0, 0.0))
+    second = ", ".join(_real(v) for v in (0.0, d1, 1e30, 1e30))
+    return f"*HYPERELASTIC, POLYNOMIAL, N=3\n{first}\n{second}\n"
 
 
 def _property_cards(mesh: HandArmMesh, p: Parameters, num: _Numbering) -> str:
