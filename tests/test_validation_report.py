@@ -49,3 +49,20 @@ def test_a_stored_result_is_reused_only_for_the_same_request_and_mesh():
     assert not validate._still_valid(stored.model_copy(update={"provenance": other_version}), request)
     other_mesh = stored.provenance.model_copy(update={"node_count": stored.provenance.node_count + 1})
     assert not validate._still_valid(stored.model_copy(update={"provenance": other_mesh}), request)
+
+
+BOUNDS_SPEC = importlib.util.spec_from_file_location(
+    "table4_bounds", Path(__file__).resolve().parents[1] / "scripts" / "table4_bounds.py")
+table4_bounds = importlib.util.module_from_spec(BOUNDS_SPEC)
+BOUNDS_SPEC.loader.exec_module(table4_bounds)
+
+
+def test_table4_bounds_find_an_exact_shape_and_order_nested_shapes():
+    """The measurements scaled by 1.3 are fitted exactly by one factor; per-finger power laws,
+    which contain the one-exponent family, do at least as well as it."""
+    mape, x = table4_bounds.best_mape(lambda x: 1.3 * table4_bounds.MEASURED * np.exp(x[0]), [0.0])
+    assert mape < 1e-6 and np.exp(x[0]) == pytest.approx(1 / 1.3, rel=1e-6)
+    one_exponent, _ = table4_bounds.best_mape(
+        lambda x: np.exp(x[:4]) * table4_bounds.F ** x[4], [4.0] * 4 + [0.8])
+    per_finger, b = table4_bounds.per_finger_power_laws()
+    assert per_finger <= one_exponent + 1e-9 and 0.5 < b[4:].min() < b[4:].max() < 1.2
