@@ -45,17 +45,17 @@ def best_mape(shape, x0: list[float]) -> tuple[float, np.ndarray]:
 
 
 def per_finger_power_laws() -> tuple[float, np.ndarray]:
-    """The per-finger power laws fitted one finger at a time (the MAPE is a mean over fingers)."""
+    """The per-finger power laws fitted one finger at a time: with the other fingers' cells left
+    at the measurements, each fit's 16-cell MAPE is that finger's share, and the shares add up.
+    Returns the MAPE and (log a_f for the four fingers, then b_f)."""
     fits = []
     for k in range(4):
-        column = MEASURED[:, k:k + 1]
-
         def shape(x: np.ndarray, k: int = k) -> np.ndarray:
             out = MEASURED.copy()
             out[:, k:k + 1] = np.exp(x[0]) * F ** x[1]
             return out
-        fits.append(best_mape(shape, [float(np.log(column.mean())) - 2.0, 0.8]))
-    return 4 * sum(f[0] for f in fits) / 4, np.concatenate([[f[1][0] for f in fits], [f[1][1] for f in fits]])
+        fits.append(best_mape(shape, [float(np.log(MEASURED[:, k].mean())) - 2.0, 0.8]))
+    return sum(f[0] for f in fits), np.array([f[1][0] for f in fits] + [f[1][1] for f in fits])
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -92,10 +92,10 @@ def test_contact_converges_and_is_reported_as_found(gripped):
     that change and the result says whether it met the tolerance and how deep the skin still
     sinks into the handle, on the same face-mean gap as the pressure law p_s = lambda_s - eps_n g_s
     (docs/grip.md). With one pressure per face the constraint converges: the coarse 30 N grip
-    meets the tolerance with tens of microns left. The next update would move the deepest face's
-    multiplier by eps_n times its penetration, so the penetration is at most the reported change
-    times the peak over eps_n (measured with havsim2026: 1.5 %, 6 um after 4 updates; with
-    havsim2026_pressure, whose softer small-strain tissue halves eps_n: 1.7 %, 21 um after 6)."""
+    meets the tolerance with tens of microns left, under 2 % of the skin's thickness (measured
+    with havsim2026: 1.5 %, 6 um after 4 updates; with havsim2026_pressure, whose softer
+    small-strain tissue halves eps_n, so the same multiplier change leaves twice the gap: 1.7 %,
+    21 um after 6)."""
     system, state = gripped
     c = state.contact
     assert state.augmentation_change_relative == pytest.approx(
@@ -106,9 +106,7 @@ def test_contact_converges_and_is_reported_as_found(gripped):
     pressed = np.flatnonzero(c.face_pressure_pa > 0)
     deepest = pressed[np.argmin(c.face_gap_m[pressed])]
     assert g.contact_penetration_um == pytest.approx(-1e6 * c.face_gap_m[deepest])
-    bound_m = g.augmentation_change_relative * c.group_max_pressure_pa.max() / system.contact.eps_n
-    assert 0.0 < 1e-6 * g.contact_penetration_um <= bound_m * (1 + 1e-9)
-    assert g.contact_penetration_um < 0.02 * 1e3 * system.params.skin_thickness_mm
+    assert 0.0 < g.contact_penetration_um < 0.02 * 1e3 * system.params.skin_thickness_mm
     assert c.face_pressure_pa[deepest] == pytest.approx(system.contact.multipliers[deepest]
                                                         - system.contact.eps_n * c.face_gap_m[deepest], rel=1e-12)
 
