@@ -5,6 +5,9 @@ Back ends: ``sqlite`` (the embedded default: SQLite store and filesystem broker 
 test session, deleted at the end). The API runs in a uvicorn server on a free port in a thread of
 the test process and is called over HTTP with httpx; workers are ``havsim worker`` subprocesses
 in their own process group, so a test can SIGKILL a whole worker (main process and pool).
+
+One solver fixture: ``coarse_grip_30n``, the coarse 30 N grip with the default set, solved once
+per session for the modules that read it (grip, harmonic).
 """
 
 from __future__ import annotations
@@ -26,6 +29,10 @@ import pytest
 import redis
 import uvicorn
 
+from solver.grip import GripSolver, GripState
+from solver.mesh import build_mesh
+from solver.request import SimulationRequest
+from solver.system import HandArmSystem
 from worker.config import Settings
 from worker.store import Store, open_store
 
@@ -41,6 +48,15 @@ _ENV_NAMES = {"redis_url": "HAVSIM_REDIS_URL", "data_dir": "HAVSIM_DATA_DIR", "k
               "queued_resend_s": "HAVSIM_QUEUED_RESEND_S", "heartbeat_ttl_s": "HAVSIM_HEARTBEAT_TTL_S",
               "retry_backoff_s": "HAVSIM_RETRY_BACKOFF_S", "max_body_bytes": "HAVSIM_MAX_BODY_BYTES",
               "worker_concurrency": "HAVSIM_WORKER_CONCURRENCY"}
+
+
+@pytest.fixture(scope="session")
+def coarse_grip_30n() -> tuple[SimulationRequest, HandArmSystem, GripState]:
+    """The coarse 30 N grip with the default parameter set: (request, system, converged state).
+    Shared read-only: a test that needs another grip builds its own system."""
+    req = SimulationRequest.model_validate({**COARSE, "analyses": ["grip", "harmonic"]})
+    system = HandArmSystem(build_mesh(req.hand, req.handle, req.posture, "coarse"), req.parameters())
+    return req, system, GripSolver(system, req.grip_force_n).run()
 
 
 def settings_env(settings: Settings) -> dict[str, str]:

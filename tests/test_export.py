@@ -84,8 +84,11 @@ def _outer_faces(nodes: np.ndarray, tets: np.ndarray) -> np.ndarray:
     return f
 
 
-def lever_model(size: float = 0.004) -> HandArmMesh:
-    """The synthetic two-bone lever of the module docstring (bone 0 parent, bone 1 child)."""
+def lever_model(size: float = 0.006) -> HandArmMesh:
+    """The synthetic two-bone lever of the module docstring (bone 0 parent, bone 1 child).
+
+    Edges of ``size`` (m): 6 mm gives 1,609 nodes and 6,587 equations in ccx, where 4 mm gave
+    2,960 and 12,618 and took twice as long for the same balances (2026-12-20)."""
     nodes, tets, cavity = _gmsh_blocks(size)
     faces = _outer_faces(nodes, tets)
     on_bone = np.zeros(len(nodes), bool)

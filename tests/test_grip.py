@@ -13,8 +13,6 @@ from solver.handarm import SKIN_GROUPS
 from solver.linalg import Refactorizer
 from solver.request import SimulationRequest
 from solver.result import FINGERS, GripResult
-from solver.system import HandArmSystem
-from solver.mesh import build_mesh
 
 
 def _request(force: float, resolution: str = "coarse") -> SimulationRequest:
@@ -34,11 +32,8 @@ def _peaks(grips: dict[float, GripResult], measure: str = "max_pressure_kpa") ->
 
 
 @pytest.fixture(scope="module")
-def gripped():
-    req = _request(30.0)
-    mesh = build_mesh(req.hand, req.handle, req.posture, "coarse")
-    system = HandArmSystem(mesh, req.parameters())
-    state = GripSolver(system, 30.0).run()
+def gripped(coarse_grip_30n):
+    _, system, state = coarse_grip_30n
     return system, state
 
 
@@ -111,9 +106,11 @@ def test_contact_converges_and_is_reported_as_found(gripped):
                                                         - system.contact.eps_n * c.face_gap_m[deepest], rel=1e-12)
 
 
-def test_result_document_reports_the_grip():
-    out = pipeline.run(_request(30.0))
-    g = out.result.grip
+def test_result_document_reports_the_grip(coarse_grip_30n):
+    """The grip part of the result document (``pipeline.run`` end to end, provenance and the VTU
+    artifact included, is run by the worker tests)."""
+    request, system, state = coarse_grip_30n
+    g = grip_result(system, state, request)
     assert g.converged and abs(g.grip_force_n - 30.0) < 0.6
     assert set(g.fingers) == {"thumb", "index", "middle", "ring", "little", "palm"}
     _, pip, mcp = _set_ratio()
@@ -123,46 +120,6 @@ def test_result_document_reports_the_grip():
     p = np.array(g.pressure_map.pressure_kpa)
     assert p.shape == (len(g.pressure_map.y_mm), len(g.pressure_map.theta_deg))
     assert p.max() > 0
-    assert out.result.provenance.node_count > 0 and out.artifacts["model.vtu"][:5] == b"<?xml"
-
-
-@pytest.fixture(scope="module")
-def table4_sweep() -> dict[float, GripResult]:
-    return _grips_at_table4_forces("coarse")
-
-
-@pytest.mark.slow
-def test_peak_pressure_rises_with_grip_force(table4_sweep):
-    """Table 4 trend: the fingers' peak pressures rise with grip force (their mean over the four
-    fingers; single coarse-mesh peaks jitter by a few %) and are tens to hundreds of kPa."""
-    peaks = _peaks(table4_sweep)
-    mean_peaks = [np.mean(list(p.values())) for p in peaks.values()]
-    assert all(b > a for a, b in zip(mean_peaks, mean_peaks[1:])), mean_peaks
-    assert all(10.0 < v < 2000.0 for p in peaks.values() for v in p.values())
-
-
-@pytest.mark.slow
-def test_peak_pressure_highest_under_index_and_middle(table4_sweep):
-    """Table 4's ordering on the coarse mesh, with the converged face pressures (model 0.4; the
-    collocated pressures of model 0.3 put the little finger highest at some forces)."""
-    for force, p in _peaks(table4_sweep).items():
-        assert max(p, key=p.get) in ("index", "middle"), (force, p)
-
-
-@pytest.mark.slow
-def test_sensor_peaks_rise_with_force_highest_under_index_and_middle(table4_sweep):
-    """Read as a 6 mm pressure sensor reads it (``sensor_peak_pressure_kpa``, the measure that
-    converges with the mesh, docs/grip.md), even the coarse mesh gives Table 4's pattern: every
-    finger's peak rises with the grip force and the index or middle finger's is the highest; the
-    sensor reads less than the point peak (not a bound in general, the sampled quadratic field can
-    exceed its quadrature-point values, but far below it here where the patches are a few mm)."""
-    sensor, point = _peaks(table4_sweep, "sensor_peak_pressure_kpa"), _peaks(table4_sweep)
-    for finger in FINGERS:
-        series = [sensor[f][finger] for f in sorted(sensor)]
-        assert all(b > a for a, b in zip(series, series[1:])), (finger, series)
-    for force, p in sensor.items():
-        assert max(p, key=p.get) in ("index", "middle"), (force, p)
-        assert all(0.0 < p[f] <= point[force][f] for f in FINGERS), (force, p, point[force])
 
 
 @pytest.fixture(scope="module")
@@ -173,11 +130,13 @@ def default_sweep() -> dict[float, GripResult]:
 @pytest.mark.slow
 def test_default_mesh_peaks_rise_with_force(default_sweep):
     """Issue 2 on the default mesh, where a finger's contact patch spans tens of faces: every
-    finger's peak pressure rises with the grip force (5, 10, 20, 40 N)."""
+    finger's peak pressure rises with the grip force (5, 10, 20, 40 N) and is of Table 4's
+    order, tens to hundreds of kPa."""
     peaks = _peaks(default_sweep)
     for finger in FINGERS:
         series = [peaks[f][finger] for f in sorted(peaks)]
         assert all(b > a for a, b in zip(series, series[1:])), (finger, series)
+    assert all(10.0 < v < 2000.0 for p in peaks.values() for v in p.values()), peaks
 
 
 @pytest.mark.slow
@@ -191,6 +150,22 @@ def test_default_mesh_peaks_highest_under_index_and_middle(default_sweep):
     model 0.4 the ring finger was highest at 10 N (66.7 against the index's 60.9 kPa)."""
     for force, p in _peaks(default_sweep).items():
         assert max(p, key=p.get) in ("index", "middle"), (force, p)
+
+
+@pytest.mark.slow
+def test_default_mesh_sensor_peaks_rise_with_force_highest_under_index_and_middle(default_sweep):
+    """Read as a 6 mm pressure sensor reads it (``sensor_peak_pressure_kpa``, the measure that
+    converges with the mesh, docs/grip.md): every finger's peak rises with the grip force and the
+    index or middle finger's is the highest; the sensor reads less than the point peak (not a
+    bound in general, the sampled quadratic field can exceed its quadrature-point values, but
+    far below it here where the patches are several mm)."""
+    sensor, point = _peaks(default_sweep, "sensor_peak_pressure_kpa"), _peaks(default_sweep)
+    for finger in FINGERS:
+        series = [sensor[f][finger] for f in sorted(sensor)]
+        assert all(b > a for a, b in zip(series, series[1:])), (finger, series)
+    for force, p in sensor.items():
+        assert max(p, key=p.get) in ("index", "middle"), (force, p)
+        assert all(0.0 < p[f] <= point[force][f] for f in FINGERS), (force, p, point[force])
 
 
 @pytest.fixture(scope="module")

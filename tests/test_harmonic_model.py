@@ -11,8 +11,7 @@ from solver.excitation import TABLE3_EULER_DEG
 from solver.grip import GripSolver
 from solver.harmonic import frequency_response
 from solver.linearise import arm_on_supports, harmonic_result, linearise, output_selector
-from solver.mesh import build_mesh
-from solver.request import Harmonic, SimulationRequest
+from solver.request import Harmonic
 from solver.system import HandArmSystem
 
 ARM = ["shoulder", "upper_arm", "forearm", "wrist"]
@@ -22,11 +21,8 @@ pytestmark = pytest.mark.slow
 
 
 @pytest.fixture(scope="module")
-def model():
-    req = SimulationRequest.model_validate({"grip_force_n": 30, "mesh": {"resolution": "coarse"},
-                                            "analyses": ["grip", "harmonic"]})
-    system = HandArmSystem(build_mesh(req.hand, req.handle, req.posture, "coarse"), req.parameters())
-    state = GripSolver(system, 30.0).run()
+def model(coarse_grip_30n):
+    _, system, state = coarse_grip_30n
     lin = linearise(system, state)
     selector, _ = output_selector(system, ARM)
     reduced = frequency_response(lin.K, lin.C, lin.M, lin.F, selector, GRID, method="reduced")
