@@ -4,6 +4,7 @@ configuration's validation, the parameter set and report it writes, and one real
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,6 +16,7 @@ from solver.calibration import (Calibration, CalibrationConfig, FEForwardModel, 
 from solver.errors import ConvergenceError, InvalidModelError
 
 BASE = parameters.load_set("wang2022").parameters
+SHIPPED_CONFIGS = sorted((Path(__file__).resolve().parents[1] / "calibration").glob("*.json"))
 
 
 def config(**extra) -> CalibrationConfig:
@@ -183,6 +185,17 @@ def test_principal_resonance_without_a_peak_in_the_band_is_an_error():
     f = np.arange(1.0, 61.0)
     with pytest.raises(InvalidModelError, match="no resonance peak"):
         excitation.principal_resonance_hz(f, 1.0 / f, (3, 60))
+
+
+@pytest.mark.parametrize("path", SHIPPED_CONFIGS, ids=lambda p: p.name)
+def test_shipped_configs_load_and_start_from_a_valid_parameter_set(path):
+    """Every configuration in ``calibration/`` validates (known parameters, a base set that loads),
+    has data to fit, and its start (every factor 1) resolves to a valid parameter set in which
+    each fitted parameter is non-zero, so that its factor moves it."""
+    cfg = CalibrationConfig.model_validate_json(path.read_text())
+    assert cfg.pressure_targets or cfg.resonance_targets
+    start = parameters.resolve(cfg.base_set, cfg.overrides({name: 1.0 for name in cfg.variables}))
+    assert all(getattr(start, p) > 0 for var in cfg.variables.values() for p in var.parameters)
 
 
 def test_cli_rejects_a_bad_config(tmp_path, capsys):
