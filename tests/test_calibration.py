@@ -188,14 +188,11 @@ def test_principal_resonance_without_a_peak_in_the_band_is_an_error():
 
 
 @pytest.mark.parametrize("path", SHIPPED_CONFIGS, ids=lambda p: p.name)
-def test_shipped_configs_load_and_start_from_a_valid_parameter_set(path):
-    """Every configuration in ``calibration/`` validates (known parameters, a base set that loads),
-    has data to fit, and its start (every factor 1) resolves to a valid parameter set in which
-    each fitted parameter is non-zero, so that its factor moves it."""
-    cfg = CalibrationConfig.model_validate_json(path.read_text())
-    assert cfg.pressure_targets or cfg.resonance_targets
-    start = parameters.resolve(cfg.base_set, cfg.overrides({name: 1.0 for name in cfg.variables}))
-    assert all(getattr(start, p) > 0 for var in cfg.variables.values() for p in var.parameters)
+def test_shipped_configs_validate(path):
+    """Every configuration in ``calibration/`` passes ``CalibrationConfig``'s checks against the
+    parameter sets shipped now (known parameters and overrides, a base set that loads, no fitted
+    parameter at 0, data to fit), so ``havsim calibrate`` accepts it."""
+    assert CalibrationConfig.model_validate_json(path.read_text()).variables
 
 
 def test_cli_rejects_a_bad_config(tmp_path, capsys):
