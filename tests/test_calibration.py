@@ -191,8 +191,8 @@ def test_principal_resonance_without_a_peak_in_the_band_is_an_error():
 def test_shipped_configs_validate(path):
     """Every configuration in ``calibration/`` passes ``CalibrationConfig``'s checks against the
     parameter sets shipped now (known parameters and overrides, a base set that loads, no fitted
-    parameter at 0, data to fit), so ``havsim calibrate`` accepts it."""
-    assert CalibrationConfig.model_validate_json(path.read_text()).variables
+    parameter at 0, data to fit), so ``havsim calibrate`` accepts it: validation raises otherwise."""
+    CalibrationConfig.model_validate_json(path.read_text())
 
 
 def test_cli_rejects_a_bad_config(tmp_path, capsys):
