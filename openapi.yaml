@@ -1059,6 +1059,8 @@ components:
         newton_iterations:
           type: integer
           title: Newton Iterations
+          description: Every Newton iteration of the grip, those of attempts that were cut back included
+            (load_steps count the accepted attempts)
         load_steps:
           items:
             $ref: '#/components/schemas/StepLog'

@@ -20,7 +20,9 @@ bone rotations), |g_i| <= ``grip_tol`` * alpha_i f, and ||dz||_inf <= ``disp_tol
 for the simplified Newton correction dz of the accepted state (computed with the last
 factorised matrix, ``GripSolver._converged``). A step that does not converge in
 ``max_iterations`` is cut back (halved); after ``max_cutbacks`` a ``ConvergenceError`` names
-the step, iteration and residual.
+the step, iteration and residual. The iteration count of the state (``newton_iterations`` in the
+result) includes the iterations of attempts that were cut back; each load step's record counts
+its accepted attempt.
 
 Each Newton correction is scaled into a trust region (``_trust_size``): no bone turns by more than
 ``rho * max_rotation_step_rad`` and nothing moves by more than ``rho * max_displacement_step_m``.
@@ -75,7 +77,7 @@ class GripSettings:
 @dataclass
 class StepRecord:
     load_factor: float
-    iterations: int
+    iterations: int                        # of the accepted attempt
     residual_norm: float
     cutbacks: int
 
@@ -89,7 +91,7 @@ class GripState:
     evaluation: Evaluation
     settings: GripSettings                 # what the state was solved to (the result reports them)
     steps: list[StepRecord]
-    iterations: int
+    iterations: int                        # every Newton iteration, cut-back attempts included
     augmentation_change_relative: float    # next Uzawa update's largest change / peak pressure
 
     @property
@@ -188,7 +190,11 @@ class GripSolver:
             if taken is not None:
                 radius = self._adapt_radius(radius, *taken, self._trust_size(dz))
             step = min(1.0, radius / max(self._trust_size(dz), 1e-300))
-            u, scales, ev, r, g, step = self._line_search(u, scales, dz, ds, lam, step)
+            try:
+                u, scales, ev, r, g, step = self._line_search(u, scales, dz, ds, lam, step)
+            except ConvergenceError as exc:
+                exc.details["iterations"] = it
+                raise
             taken = (step, self._trust_size(dz))
         if self._balanced(r, g):
             return u, scales, ev, s.max_iterations
@@ -272,8 +278,9 @@ class GripSolver:
             state = sys.bodies.state()
             try:
                 u_new, scales_new, ev, its = self._newton(u, scales, lam)
-            except ConvergenceError:
+            except ConvergenceError as exc:
                 sys.bodies.restore(state)
+                total += int(exc.details.get("iterations", 0))
                 cutbacks += 1
                 if cutbacks > s.max_cutbacks:
                     raise

@@ -61,7 +61,8 @@ class GripResult(_Doc):
     pressure_map: PressureMap
     pressure_sensor_diameter_mm: float = Field(description="Disc of every sensor_peak_pressure_kpa")
     peak_log_strain: dict[str, float] = Field(description="Peak principal logarithmic strain per region")
-    newton_iterations: int
+    newton_iterations: int = Field(description="Every Newton iteration of the grip, those of attempts that "
+                                   "were cut back included (load_steps count the accepted attempts)")
     load_steps: list[StepLog]
     convergence_criteria: dict[str, float]
     contact_converged: bool = Field(description="The contact constraint met convergence_criteria."

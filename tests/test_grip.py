@@ -13,6 +13,7 @@ from solver.handarm import SKIN_GROUPS
 from solver.linalg import Refactorizer
 from solver.request import SimulationRequest
 from solver.result import FINGERS, GripResult
+from solver.system import HandArmSystem
 
 
 def _request(force: float, resolution: str = "coarse") -> SimulationRequest:
@@ -209,6 +210,20 @@ def test_default_and_fine_meshes_agree_on_the_face_peaks(default_sweep, fine_20n
         assert ratio == pytest.approx(1.0, abs=0.10), (finger, ratio)
 
 
+@pytest.mark.slow
+def test_iteration_count_includes_the_attempts_that_were_cut_back(coarse_grip_30n):
+    """A load step that does not converge in ``max_iterations`` is cut back; the state's
+    iteration count (the result's ``newton_iterations``) includes the failed attempt's
+    iterations, each step's record only its accepted attempt. The coarse 30 N grip's first
+    step (0.25) takes about 12 iterations, so with a cap of 8 it is cut back (5 times, measured)."""
+    _, system, _ = coarse_grip_30n
+    settings = GripSettings(max_iterations=8, max_cutbacks=12, load_steps=(0.25,), augmentations=0)
+    state = GripSolver(HandArmSystem(system.mesh, system.params), 30.0, settings).run()
+    cutbacks = sum(s.cutbacks for s in state.steps)
+    assert cutbacks >= 1, state.steps
+    assert state.iterations == sum(s.iterations for s in state.steps) + settings.max_iterations * cutbacks
+
+
 def test_trust_region_grows_after_predicted_steps_and_shrinks_after_surprises():
     """``_adapt_radius``: the next correction after a step of fraction t along dz is predicted as
     (1 - t)|dz|; at least half that decrease doubles the radius (capped), growth halves it
@@ -250,10 +265,13 @@ def test_default_mesh_grip_converges_with_at_most_one_cutback(default_sweep):
     (model 0.5.0, havsim2026): 63 / 59 / 66 / 79 iterations at 5 / 10 / 20 / 40 N, 4 to 6
     augmentation solves each, no cut-back (the coarse 30 N grip: 61 to 62); 2026-12-20 with
     havsim2026_pressure v2: 63 / 63 / 66 / 65, 6 to 8 solves, no cut-back; with v3: 66 / 66 / 73 /
-    85, 7 to 9 solves, the 40 N grip's first step (0.25, 10 N) cut back once to 0.125."""
+    85, 7 to 9 solves, the 40 N grip's first step (0.25, 10 N) cut back once to 0.125. The bound is
+    on the accepted attempts' iterations (before 2026-12-20 ``newton_iterations`` counted only
+    those)."""
     tol = GripSettings().force_tol_n
     for force, g in default_sweep.items():
-        assert g.newton_iterations <= 90, (force, [(s.load_factor, s.iterations) for s in g.load_steps])
+        accepted = sum(s.iterations for s in g.load_steps)
+        assert accepted <= 90, (force, [(s.load_factor, s.iterations) for s in g.load_steps])
         assert sum(s.cutbacks for s in g.load_steps) <= 1, (force, g.load_steps)
         assert all(s.residual_norm <= tol for s in g.load_steps), (force, g.load_steps)
         forces = [g.fingers[f].contact_force_n for f in FINGERS]
