@@ -1831,6 +1831,7 @@ components:
         iterations:
           type: integer
           title: Iterations
+          description: Newton iterations of the step's accepted attempt
         residual_norm:
           type: number
           title: Residual Norm

@@ -2,7 +2,7 @@
 resolution (``solver.export.crosscheck``; docs/calculix.md has the figures).
 
     .venv/bin/python scripts/ccx_crosscheck.py --resolution default [--grip-force-n 30] \
-        [--workdir DIR] [--out docs/data/ccx_crosscheck_default.json]
+        [--parameter-set havsim2026] [--workdir DIR] [--out docs/data/ccx_crosscheck_default.json]
 
 Needs Debian's calculix-ccx (``ccx`` on the path). Prints, per finger, both solvers' resultant
 contact force and face-mean peak pressure, and ccx's contact area and nodal peak. The default
@@ -20,7 +20,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from solver import MODEL_VERSION  # noqa: E402
+from solver import MODEL_VERSION, parameters  # noqa: E402
 from solver.export.crosscheck import crosscheck  # noqa: E402
 from solver.handarm import SKIN_GROUPS  # noqa: E402
 from solver.request import SimulationRequest  # noqa: E402
@@ -54,17 +54,22 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--resolution", default="default", choices=("coarse", "default", "fine"))
     ap.add_argument("--grip-force-n", type=float, default=30.0)
+    ap.add_argument("--parameter-set", default=parameters.DEFAULT_SET,
+                    help="the set to grip with (ccx 2.20 gets through the grip with havsim2026's tissue, "
+                         "not the default's: docs/calculix.md)")
     ap.add_argument("--workdir", type=Path, help="keep ccx's files here (default: a temporary directory)")
     ap.add_argument("--out", type=Path, help="also write the figures as JSON here")
     args = ap.parse_args(argv)
     request = SimulationRequest.model_validate({"grip_force_n": args.grip_force_n,
-                                                "mesh": {"resolution": args.resolution}})
+                                                "mesh": {"resolution": args.resolution},
+                                                "materials": {"parameter_set": args.parameter_set}})
     start = time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:
         check = crosscheck(request, args.workdir or tmp)
     table = rows(check)
     total = {k: sum(r[f"{k}_force_n"] for r in table) for k in ("havsim", "ccx")}
-    print(f"ccx cross-check, {args.resolution} mesh, {args.grip_force_n:g} N, model {MODEL_VERSION}, "
+    print(f"ccx cross-check, {args.resolution} mesh, {args.grip_force_n:g} N, {args.parameter_set}, "
+          f"model {MODEL_VERSION}, "
           f"{time.strftime('%Y-%m-%d')}: forces {total['havsim']:.2f} / {total['ccx']:.2f} N "
           f"({100 * (total['ccx'] / total['havsim'] - 1):+.1f} %), largest peak "
           f"{max(r['havsim_peak_kpa'] for r in table):.0f} / {max(r['ccx_peak_kpa'] for r in table):.0f} kPa; "
@@ -72,6 +77,7 @@ def main(argv: list[str] | None = None) -> int:
     print(markdown(table))
     if args.out:
         args.out.write_text(json.dumps({"resolution": args.resolution, "grip_force_n": args.grip_force_n,
+                                        "parameter_set": args.parameter_set,
                                         "model_version": MODEL_VERSION, "date": time.strftime("%Y-%m-%d"),
                                         "ccx_seconds": check.ccx_seconds,
                                         "wall_seconds": time.perf_counter() - start, "fingers": table},

@@ -48,7 +48,7 @@ class PressureMap(_Doc):
 
 class StepLog(_Doc):
     load_factor: float
-    iterations: int
+    iterations: int = Field(description="Newton iterations of the step's accepted attempt")
     residual_norm: float
     cutbacks: int = 0
 

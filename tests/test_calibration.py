@@ -127,9 +127,9 @@ def test_parameter_set_and_report_from_a_fit(tmp_path):
 
 
 def test_base_overrides_give_a_zero_parameter_a_value_to_scale():
-    """C20 is 0 in every shipped set: a base override gives it the value factor 1 stands for;
-    every forward evaluation and the fitted set carry it, and a parameter overridden but not
-    fitted keeps its override."""
+    """C20 is 0 in wang2022 (in every shipped set but havsim2026_pressure): a base override
+    gives it the value factor 1 stands for; every forward evaluation and the fitted set carry
+    it, and a parameter overridden but not fitted keeps its override."""
     seen = []
 
     def model(overrides):

@@ -266,8 +266,8 @@ def test_default_mesh_grip_converges_with_at_most_one_cutback(default_sweep):
     augmentation solves each, no cut-back (the coarse 30 N grip: 61 to 62); 2026-12-20 with
     havsim2026_pressure v2: 63 / 63 / 66 / 65, 6 to 8 solves, no cut-back; with v3: 66 / 66 / 73 /
     85, 7 to 9 solves, the 40 N grip's first step (0.25, 10 N) cut back once to 0.125. The bound is
-    on the accepted attempts' iterations (before 2026-12-20 ``newton_iterations`` counted only
-    those)."""
+    on the accepted attempts' iterations (until 2002e0f, 2026-12-20, ``newton_iterations`` counted
+    only those; the 40 N grip rerun since: 86 accepted, 126 in all)."""
     tol = GripSettings().force_tol_n
     for force, g in default_sweep.items():
         accepted = sum(s.iterations for s in g.load_steps)
