@@ -8,6 +8,12 @@ in their own process group, so a test can SIGKILL a whole worker (main process a
 
 One solver fixture: ``coarse_grip_30n``, the coarse 30 N grip with the default set, solved once
 per session for the modules that read it (grip, harmonic).
+
+Background work: a test module that defines ``start_in_background(workdir)`` (the ccx
+cross-check: about seven minutes, mostly ccx's single-threaded SPOOLES on one core) has it
+started in a thread as soon as collection ends, and its tests moved to the end of the session,
+so the run overlaps the rest of the suite; the module's fixture takes the outcome with
+``background_result(request)``, which waits for it and re-raises what it raised.
 """
 
 from __future__ import annotations
@@ -20,6 +26,7 @@ import sys
 import threading
 import time
 import uuid
+from concurrent.futures import Future
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any, Callable, Iterator
@@ -48,6 +55,55 @@ _ENV_NAMES = {"redis_url": "HAVSIM_REDIS_URL", "data_dir": "HAVSIM_DATA_DIR", "k
               "queued_resend_s": "HAVSIM_QUEUED_RESEND_S", "heartbeat_ttl_s": "HAVSIM_HEARTBEAT_TTL_S",
               "retry_backoff_s": "HAVSIM_RETRY_BACKOFF_S", "max_body_bytes": "HAVSIM_MAX_BODY_BYTES",
               "worker_concurrency": "HAVSIM_WORKER_CONCURRENCY"}
+
+
+_BACKGROUND = pytest.StashKey[dict]()
+
+
+def _background_modules(items: list[pytest.Item]) -> dict[Any, list[pytest.Item]]:
+    modules: dict[Any, list[pytest.Item]] = {}
+    for item in items:
+        module = getattr(item, "module", None)
+        if module is not None and hasattr(module, "start_in_background"):
+            modules.setdefault(module, []).append(item)
+    return modules
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Move the tests of modules with background work to the end of the session."""
+    late = [item for group in _background_modules(items).values() for item in group]
+    items[:] = [item for item in items if item not in late] + late
+
+
+def _in_thread(work: Callable[[], Any]) -> Future:
+    """Run ``work`` in a daemon thread (an aborted session does not wait for it)."""
+    future: Future = Future()
+
+    def run() -> None:
+        try:
+            future.set_result(work())
+        except BaseException as exc:  # handed to the test that waits for it
+            future.set_exception(exc)
+
+    threading.Thread(target=run, name="background", daemon=True).start()
+    return future
+
+
+def pytest_collection_finish(session: pytest.Session) -> None:
+    """Start each selected module's ``start_in_background`` in a thread of its own."""
+    modules = _background_modules(session.items)
+    if not modules or session.config.option.collectonly:
+        return
+    tmp = session.config._tmp_path_factory                 # the tmp_path_factory fixture's own
+    session.config.stash[_BACKGROUND] = {
+        module.__name__: _in_thread(lambda m=module: m.start_in_background(tmp.mktemp(m.__name__.rpartition(".")[2])))
+        for module in modules}
+
+
+def background_result(request: pytest.FixtureRequest) -> Any:
+    """The outcome of the requesting module's background work (waits for it to end)."""
+    future: Future = request.config.stash[_BACKGROUND][request.module.__name__]
+    return future.result()
 
 
 @pytest.fixture(scope="session")

@@ -10,10 +10,12 @@ same comparison on any mesh (docs/calculix.md has the default mesh's, where the 
 from __future__ import annotations
 
 import shutil
+from pathlib import Path
 
 import pytest
 
-from solver.export.crosscheck import crosscheck
+from conftest import background_result
+from solver.export.crosscheck import CrossCheck, crosscheck
 from solver.request import SimulationRequest
 
 pytestmark = [pytest.mark.slow,
@@ -29,12 +31,20 @@ docs/calculix.md); its POLYNOMIAL N=2 and N=3 cards themselves are checked on on
 ``tests/test_export.py``."""
 
 
-@pytest.fixture(scope="module")
-def coarse(tmp_path_factory):
-    """The coarse 30 N grip in havsim and its deck in ccx under havsim's moments."""
+def start_in_background(workdir: Path) -> CrossCheck | None:
+    """The coarse 30 N grip in havsim and its deck in ccx under havsim's moments (None without
+    ccx). Started by conftest as the session begins, beside the other tests: ccx's SPOOLES
+    runs on one core for about six minutes."""
+    if shutil.which("ccx") is None:
+        return None
     request = SimulationRequest.model_validate({"grip_force_n": 30, "mesh": {"resolution": "coarse"},
                                                 "materials": {"parameter_set": CROSSCHECK_SET}})
-    return crosscheck(request, tmp_path_factory.mktemp("ccx"))
+    return crosscheck(request, workdir)
+
+
+@pytest.fixture(scope="module")
+def coarse(request) -> CrossCheck:
+    return background_result(request)
 
 
 def test_ccx_agrees_with_havsim_on_the_fingers_contact_force(coarse):
