@@ -184,16 +184,16 @@ class GripSolver:
         for it in range(1, s.max_iterations + 1):
             if self._converged(r, g, bordered):
                 return u, scales, ev, it - 1
-            grad = sys.finger_force_gradient(ev.contact).toarray()
-            bordered = _BorderedFactor.of(self.factorizer, sys.tangent(ev, scales), ev.moments, grad)
-            dz, ds = bordered.solve(-r, g)
-            if taken is not None:
-                radius = self._adapt_radius(radius, *taken, self._trust_size(dz))
-            step = min(1.0, radius / max(self._trust_size(dz), 1e-300))
             try:
+                grad = sys.finger_force_gradient(ev.contact).toarray()
+                bordered = _BorderedFactor.of(self.factorizer, sys.tangent(ev, scales), ev.moments, grad)
+                dz, ds = bordered.solve(-r, g)
+                if taken is not None:
+                    radius = self._adapt_radius(radius, *taken, self._trust_size(dz))
+                step = min(1.0, radius / max(self._trust_size(dz), 1e-300))
                 u, scales, ev, r, g, step = self._line_search(u, scales, dz, ds, lam, step)
-            except ConvergenceError as exc:
-                exc.details["iterations"] = it
+            except ConvergenceError as exc:      # a singular tangent or no admissible step
+                exc.details["iterations"] = it   # the attempt's work, which run() counts
                 raise
             taken = (step, self._trust_size(dz))
         if self._balanced(r, g):
