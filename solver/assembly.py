@@ -30,7 +30,7 @@ from numpy.typing import NDArray
 from solver.elements import (solid_jacobians, surface_frames, tet10_shape, tet10_shape_gradients,
                              tet_quadrature, tri6_shape, tri6_shape_gradients, tri_quadrature)
 from solver.errors import ConvergenceError, InvalidModelError
-from solver.materials import InvariantTangent, LinearElasticMembrane, MooneyRivlin, det3, inv3
+from solver.materials import InvariantTangent, LinearElasticMembrane, MooneyRivlin, cofactor3, det3
 
 STIFFNESS_DEGREE_TET = 2
 """4-point rule (C3D10): exact for the linear stiffness of a straight-sided tetra10."""
@@ -144,9 +144,17 @@ class _Kernel:
     def forces(self, f: NDArray[np.float64], s: NDArray[np.float64],
                elements: slice = slice(None)) -> NDArray[np.float64]:
         """Element forces (k, m', 3): f_ai = sum_q w F_iJ S_JL G_aL."""
+        return self.nodal_forces(np.matmul(f, s) * self.wdet[:, elements, None, None], elements)
+
+    def nodal_forces(self, p: NDArray[np.float64], elements: slice = slice(None)) -> NDArray[np.float64]:
+        """Element forces (k, m', 3): f_ai = sum_q P_iL G_aL from the weighted first
+        Piola-Kirchhoff stress p (q, m', 3, d) = w P at the quadrature points of ``elements``.
+
+        r_(q alpha)(e i) = J^-1_alpha L P_iL, as batched 3 x 3 products (twice as fast as the
+        equivalent einsum)."""
         q, k, d = self.shape
-        p = np.matmul(f, s) * self.wdet[:, elements, None, None]
-        r = np.einsum("qmxl,qmil->qxmi", self.jinv[:, elements], p)         # (q, alpha, e, i)
+        r = np.matmul(self.jinv[:, elements], np.swapaxes(p, -1, -2))       # (q, e, alpha, i)
+        r = np.ascontiguousarray(r.transpose(0, 2, 1, 3))                   # (q, alpha, e, i)
         return (self.dn_cols @ r.reshape(q * d, -1)).reshape(k, -1, 3)
 
     def tangents(self, f: NDArray[np.float64], s: NDArray[np.float64], cc: NDArray[np.float64],
@@ -188,7 +196,8 @@ class _Kernel:
         w2, w3_i3 = 2.0 * t.w2, 2.0 * t.w3_i3                                 # (q, m)
         b_left = np.einsum("ijqm,kjqm->ikqm", fs, fs)
         g = np.einsum("alqm,blqm->abqm", js, js)
-        g_i = np.einsum("alqm,lnqm,bnqm->abqm", js, _trailing(s) - w3_i3 * _trailing(t.c_inv), js)
+        g_i = np.einsum("anqm,bnqm->abqm",
+                        np.einsum("alqm,lnqm->anqm", js, _trailing(s) - w3_i3 * _trailing(t.c_inv)), js)
         h -= (w2 * g)[:, None, :, None] * b_left[None, :, None, :]
         for coef, z in ((w2, a[0]), (w3_i3, a[2])):
             h -= (coef * z)[None, :, :, None] * np.swapaxes(z, 0, 1)[:, None, None, :]
@@ -316,15 +325,16 @@ class SolidAssembler:
         s, terms = mat.pk2_and_tangent_terms(c, self._pressure(f, theta, r))
         ke = self.kernel.invariant_tangents(f, s, terms, sel)
         if theta is not None:
-            ke += self._dilatation_tangent(f, c, theta, r)
+            ke += self._dilatation_tangent(f, theta, r)
         return s, ke
 
-    def _dilatation_tangent(self, f: NDArray[np.float64], c: NDArray[np.float64],
-                            theta: NDArray[np.float64], r: int) -> NDArray[np.float64]:
+    def _dilatation_tangent(self, f: NDArray[np.float64], theta: NDArray[np.float64], r: int
+                            ) -> NDArray[np.float64]:
         """Pair blocks (P, m', 3, 3) of U''(Theta_e) / V_e b_e b_e^T, the stiffness of the element's
-        pressure: b_ai = d(int J dV)/du_ai = int J F^-T_iL G_aL dV (``_Kernel.forces`` with S = J C^-1)."""
+        pressure: b_ai = d(int J dV)/du_ai = int J F^-T_iL G_aL dV = int cof(F)_iL G_aL dV
+        (``_Kernel.nodal_forces`` with P = cof F)."""
         sel = self.region_slices[r]
-        b = self.kernel.forces(f, det3(f)[..., None, None] * inv3(c), sel)       # (k, m', 3)
+        b = self.kernel.nodal_forces(cofactor3(f) * self.kernel.wdet[:, sel, None, None], sel)  # (k, m', 3)
         coef = self.materials[r].volumetric_modulus(theta) / self.volume[sel]
         first, second = self.pattern.pairs.T
         return ((self.pattern.pair_weight[:, None] * coef)[:, :, None, None]

@@ -644,9 +644,8 @@ class SelfContact:
         nt = m / m2[:, None]
         cent = xt.mean(axis=1)
         size = np.linalg.norm(xt - cent[:, None], axis=2).max(axis=1)
-        node_n = np.zeros_like(x)
-        for k in range(3):
-            np.add.at(node_n, self.tris[:, k], m)
+        node_n = np.stack([np.bincount(self.tris.ravel(), weights=np.repeat(m[:, i], 3), minlength=len(x))
+                           for i in range(3)], axis=1)
         node_n /= np.maximum(np.linalg.norm(node_n, axis=1), 1e-300)[:, None]
         trees = {g: cKDTree(cent[self.tri_group == g]) for g in self.groups
                  if np.any(self.tri_group == g)}
@@ -685,10 +684,12 @@ class SelfContact:
         if len(s_nodes) == 0 or tree is None:
             return empty
         k = min(self.n_candidates, len(m_tris))
-        xs = x[s_nodes]
-        _, cand = tree.query(xs, k=k, distance_upper_bound=self.radius + size[m_tris].max())
+        _, cand = tree.query(x[s_nodes], k=k, distance_upper_bound=self.radius + size[m_tris].max())
         cand = cand.reshape(len(s_nodes), k)
+        near = (cand < len(m_tris)).any(axis=1)                                  # most slaves have none
+        s_nodes, s_area, cand = s_nodes[near], s_area[near], cand[near]
         ok = cand < len(m_tris)
+        xs = x[s_nodes]
         tri = m_tris[np.where(ok, cand, 0)]                                      # (ns, k)
         x1, n = xt[tri, 0], nt[tri]
         d = xs[:, None, :] - x1

@@ -224,7 +224,7 @@ def _invariants(c: NDArray[np.float64]
     return i1, i2, det3(c)
 
 
-def _cofactor3(a: NDArray[np.float64]) -> NDArray[np.float64]:
+def cofactor3(a: NDArray[np.float64]) -> NDArray[np.float64]:
     """Cofactor matrix cof(A) (..., 3, 3) = det(A) A^-T, elementwise (no LAPACK call)."""
     r0, r1, r2 = a[..., 0, :], a[..., 1, :], a[..., 2, :]
     return np.stack([np.cross(r1, r2), np.cross(r2, r0), np.cross(r0, r1)], axis=-2)
@@ -237,7 +237,7 @@ def det3(a: NDArray[np.float64]) -> NDArray[np.float64]:
 
 def inv3(a: NDArray[np.float64]) -> NDArray[np.float64]:
     """A^-1 (..., 3, 3) = cof(A)^T / det A."""
-    return np.swapaxes(_cofactor3(a), -1, -2) / det3(a)[..., None, None]
+    return np.swapaxes(cofactor3(a), -1, -2) / det3(a)[..., None, None]
 
 
 @dataclass(frozen=True)
