@@ -20,7 +20,8 @@ bone rotations), |g_i| <= ``grip_tol`` * alpha_i f, and ||dz||_inf <= ``disp_tol
 for the simplified Newton correction dz of the accepted state (computed with the last
 factorised matrix, ``GripSolver._converged``). A step that does not converge in
 ``max_iterations`` is cut back (halved); after ``max_cutbacks`` a ``ConvergenceError`` names
-the step, iteration and residual. The iteration count of the state (``newton_iterations`` in the
+the step, iteration and residual. A first step that would carry more than
+``first_step_max_force_n`` of grip force starts halved (``_load_schedule``). The iteration count of the state (``newton_iterations`` in the
 result) includes the iterations of attempts that were cut back; each load step's record counts
 its accepted attempt.
 
@@ -64,6 +65,7 @@ class GripSettings:
     max_iterations: int = 40
     max_cutbacks: int = 6
     load_steps: tuple[float, ...] = (0.25, 0.375, 0.5, 0.75, 1.0)
+    first_step_max_force_n: float = 7.5
     augmentations: int = 12
     augment_tol_relative: float = 0.02
     max_rotation_step_rad: float = 0.02
@@ -270,7 +272,7 @@ class GripSolver:
         steps: list[StepRecord] = []
         total = 0
         lam_done = 0.0
-        targets = list(s.load_steps)
+        targets = self._load_schedule()
         cutbacks = 0
         ev = None
         while targets:
@@ -302,6 +304,20 @@ class GripSolver:
             steps.append(StepRecord(1.0, its, float(np.abs(sys.residual(ev, scales)).max()), 0))
             self.progress(0.8 + 0.2 * (k + 1) / s.augmentations)
         return GripState(u, scales, ev, s, steps, total, self._next_change(ev))
+
+    def _load_schedule(self) -> list[float]:
+        """``load_steps`` with the first step halved until it carries at most
+        ``first_step_max_force_n`` of grip force: the steps a cut-back of the first step would
+        take, without the failed attempts. The first step closes the meshed interference and
+        rolls the fingers onto the handle. On the default mesh (2026-12-20) first steps of 1.25 to
+        7.5 N converged in 11 to 19 iterations (every set at 5 to 20 N but ``wu2017`` at 20 N, and
+        ``havsim2026_pressure`` v3 at 30 N); 10 N (40 N's first quarter) took 32 with
+        ``havsim2026`` and failed after 40 with v3, ``wang2022`` and ``wu2017``, which were then cut
+        back to 5 N (``wu2017`` on to 2.5 N; docs/grip.md)."""
+        steps = list(self.settings.load_steps)
+        while steps[0] * self.f > self.settings.first_step_max_force_n:
+            steps.insert(0, 0.5 * steps[0])
+        return steps
 
     def _next_change(self, ev: Evaluation) -> float:
         """Largest change the next Uzawa update would make to a face pressure, over the peak."""

@@ -237,6 +237,16 @@ def test_trust_region_grows_after_predicted_steps_and_shrinks_after_surprises():
     assert solver._adapt_radius(1.0, 0.2, 10.0, 10.5) == 1.0           # not below the base caps
 
 
+def test_first_load_step_is_halved_until_it_carries_at_most_its_force():
+    """``_load_schedule``: the first of ``load_steps`` halved until it carries at most
+    ``first_step_max_force_n`` of grip force, the schedule a cut-back of the first step leaves."""
+    s = GripSettings()
+    assert GripSolver(None, 30.0, s)._load_schedule() == list(s.load_steps)          # 7.5 N first
+    assert GripSolver(None, 40.0, s)._load_schedule() == [0.125, *s.load_steps]      # 5 N first
+    assert GripSolver(None, 100.0, s)._load_schedule() == [0.0625, 0.125, *s.load_steps]
+    assert GripSolver(None, 5.0, GripSettings(first_step_max_force_n=0.5))._load_schedule()[0] == 0.0625
+
+
 def test_grip_converges_in_few_newton_iterations(gripped):
     """The adaptive trust region and the simplified-Newton convergence test (docs/grip.md): the
     load steps take 48 to 51 iterations with havsim2026 (with the fixed 0.02 rad / 0.5 mm cap the
@@ -256,23 +266,21 @@ def test_grip_converges_in_few_newton_iterations(gripped):
 
 
 @pytest.mark.slow
-def test_default_mesh_grip_converges_with_at_most_one_cutback(default_sweep):
+def test_default_mesh_grip_converges_without_wasted_attempts(default_sweep):
     """On the default mesh the compressed palmar skin once held the Newton in limit cycles (385
     iterations with cut-backs at 30 N with a bare St Venant-Kirchhoff membrane); with the
     tension-field skin (docs/elements.md) every grip of 5 to 40 N converges in about as many
-    iterations as the coarse mesh, every load step ending on its criteria with one cut-back at
-    most (as on the coarse mesh), and the fingers on their Table 1 shares. Measured 2026-12-14
-    (model 0.5.0, havsim2026): 63 / 59 / 66 / 79 iterations at 5 / 10 / 20 / 40 N, 4 to 6
-    augmentation solves each, no cut-back (the coarse 30 N grip: 61 to 62); 2026-12-20 with
-    havsim2026_pressure v2: 63 / 63 / 66 / 65, 6 to 8 solves, no cut-back; with v3: 66 / 66 / 73 /
-    85, 7 to 9 solves, the 40 N grip's first step (0.25, 10 N) cut back once to 0.125. The bound is
-    on the accepted attempts' iterations (until 2002e0f, 2026-12-20, ``newton_iterations`` counted
-    only those; the 40 N grip rerun since: 86 accepted, 126 in all)."""
+    iterations as the coarse mesh, every load step ending on its criteria, and the fingers on
+    their Table 1 shares. Measured 2026-12-14 (model 0.5.0, havsim2026): 63 / 59 / 66 / 79
+    iterations at 5 / 10 / 20 / 40 N, 4 to 6 augmentation solves each, no cut-back (the coarse
+    30 N grip: 61 to 62); 2026-12-20 with havsim2026_pressure v2: 63 / 63 / 66 / 65; with v3:
+    66 / 66 / 73 / 126, the 40 N grip's first step (0.25, 10 N) failing after 40 iterations and
+    cut back to 0.125. Since the first step carries at most 7.5 N (``GripSolver._load_schedule``,
+    2026-12-21) the 40 N grip starts at 0.125: 83 iterations, the same peaks to 0.01 %. The bound
+    is on every iteration done (``newton_iterations``), so a 40-iteration failed attempt breaks it."""
     tol = GripSettings().force_tol_n
     for force, g in default_sweep.items():
-        accepted = sum(s.iterations for s in g.load_steps)
-        assert accepted <= 90, (force, [(s.load_factor, s.iterations) for s in g.load_steps])
-        assert sum(s.cutbacks for s in g.load_steps) <= 1, (force, g.load_steps)
+        assert g.newton_iterations <= 95, (force, [(s.load_factor, s.iterations, s.cutbacks) for s in g.load_steps])
         assert all(s.residual_norm <= tol for s in g.load_steps), (force, g.load_steps)
         forces = [g.fingers[f].contact_force_n for f in FINGERS]
         np.testing.assert_allclose(forces, ALPHA * force, rtol=2e-3)
