@@ -150,8 +150,8 @@ class _Kernel:
         """Element forces (k, m', 3): f_ai = sum_q P_iL G_aL from the weighted first
         Piola-Kirchhoff stress p (q, m', 3, d) = w P at the quadrature points of ``elements``.
 
-        r_(q alpha)(e i) = J^-1_alpha L P_iL, as batched 3 x 3 products (twice as fast as the
-        equivalent einsum)."""
+        r_(q alpha)(e i) = J^-1_alpha L P_iL as batched d x d by d x 3 products (on the coarse
+        mesh's tissue twice as fast as the equivalent einsum)."""
         q, k, d = self.shape
         r = np.matmul(self.jinv[:, elements], np.swapaxes(p, -1, -2))       # (q, e, alpha, i)
         r = np.ascontiguousarray(r.transpose(0, 2, 1, 3))                   # (q, alpha, e, i)
