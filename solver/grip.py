@@ -21,9 +21,9 @@ for the simplified Newton correction dz of the accepted state (computed with the
 factorised matrix, ``GripSolver._converged``). A step that does not converge in
 ``max_iterations`` is cut back (halved); after ``max_cutbacks`` a ``ConvergenceError`` names
 the step, iteration and residual. A first step that would carry more than
-``first_step_max_force_n`` of grip force starts halved (``_load_schedule``). The iteration count of the state (``newton_iterations`` in the
-result) includes the iterations of attempts that were cut back; each load step's record counts
-its accepted attempt.
+``first_step_max_force_n`` of grip force starts halved (``_load_schedule``). The iteration
+count of the state (``newton_iterations`` in the result) includes the iterations of attempts
+that were cut back; each load step's record counts its accepted attempt.
 
 Each Newton correction is scaled into a trust region (``_trust_size``): no bone turns by more than
 ``rho * max_rotation_step_rad`` and nothing moves by more than ``rho * max_displacement_step_m``.
