@@ -151,7 +151,7 @@ class _Kernel:
         Piola-Kirchhoff stress p (q, m', 3, d) = w P at the quadrature points of ``elements``.
 
         r_(q alpha)(e i) = J^-1_alpha L P_iL as batched d x d by d x 3 products (on the coarse
-        mesh's tissue twice as fast as the equivalent einsum)."""
+        mesh's hand tissue 1.6 to 1.8 times as fast as the equivalent einsum, 2026-12-21)."""
         q, k, d = self.shape
         r = np.matmul(self.jinv[:, elements], np.swapaxes(p, -1, -2))       # (q, e, alpha, i)
         r = np.ascontiguousarray(r.transpose(0, 2, 1, 3))                   # (q, alpha, e, i)
