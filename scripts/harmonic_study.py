@@ -27,7 +27,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from solver import excitation  # noqa: E402
+from solver import MODEL_VERSION, excitation, parameters  # noqa: E402
 from solver.errors import InvalidModelError  # noqa: E402
 from solver.grip import GripSolver, GripState  # noqa: E402
 from solver.harmonic import frequency_response  # noqa: E402
@@ -154,8 +154,10 @@ def main(argv: list[str]) -> None:
     args = ap.parse_args(argv)
     results = run(args.resolution, args.grip_force_n, args.parameter_set, args.variant)
     if args.out is not None:
-        args.out.write_text(json.dumps({"resolution": args.resolution, "grip_force_n": args.grip_force_n,
-                                        "parameter_set": args.parameter_set, "variants": results}, indent=1) + "\n")
+        args.out.write_text(json.dumps({"model_version": MODEL_VERSION, "resolution": args.resolution,
+                                        "grip_force_n": args.grip_force_n, "parameter_set": args.parameter_set,
+                                        "parameter_set_version": parameters.load_set(args.parameter_set).version,
+                                        "variants": results}, indent=1) + "\n")
     print(f"{args.parameter_set}, {args.resolution} mesh, {args.grip_force_n:g} N\n")
     print(table(results))
 

@@ -31,7 +31,7 @@ from solver.assembly import SolidAssembler  # noqa: E402
 from solver.grip import GripSolver, GripState  # noqa: E402
 from solver.handarm import TISSUE_REGIONS  # noqa: E402
 from solver.joints import Joints  # noqa: E402
-from solver.linearise import linearise  # noqa: E402
+from solver.linearise import bond_penalty_pa_per_m, linearise  # noqa: E402
 from solver.mesh import build_mesh  # noqa: E402
 from solver.parameters import DEFAULT_SET  # noqa: E402
 from solver.request import SimulationRequest  # noqa: E402
@@ -83,7 +83,7 @@ def energy_shares(system: HandArmSystem, state: GripState, n_modes: int
     u, p = state.u, system.params
     k_nodal = [zones.stiffness_of_region(u, z) for z in range(len(zone_names))]
     k_nodal += [system.skin.residual_and_tangent(u)[1],
-                system.contact.harmonic_stiffness(state.contact, stick_penalty_pa_per_m=system.penalty_pa_per_m)]
+                system.contact.harmonic_stiffness(state.contact, bond_penalty_pa_per_m(system))]
     k_joints = _joint_tangents(system.joints)
     rho = [getattr(p, f"{region}_density_kg_m3") for region in TISSUE_REGIONS]
     m_nodal = [system.solid.mass_matrix([r if j == i else 0.0 for j, r in enumerate(rho)]) for i in range(len(rho))]

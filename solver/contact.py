@@ -524,32 +524,28 @@ class CylinderContact:
         return peak
 
     # --------------------------------------------------------------------------- harmonic
-    def harmonic_stiffness(self, result: ContactResult,
-                           stick_penalty_pa_per_m: float | None = None) -> sp.csr_matrix:
+    def harmonic_stiffness(self, result: ContactResult, penalty_pa_per_m: float) -> sp.csr_matrix:
         """Contact stiffness ``K_c`` (3n, 3n) about ``result`` for the harmonic step.
 
-        Every face in contact, in stick: the normal penalty on its mean gap,
-        ``(eps_n / A_s) D_a D_b^T`` with ``D_a = sum_q N_a n dA`` (Eq. (C1) linearised), and the
-        tangential ``sum_q N_a N_b dA eps_t (I - n n^T)``; the geometry, area and normal of
-        ``result`` frozen (the prestress terms ``p/r`` and ``d dA/du`` of ``tangent`` are left
-        out); symmetric positive semi-definite (a stiffness: add it to K).
-        ``stick_penalty_pa_per_m`` overrides ``eps_t`` (default: the grip's).
+        Every face in contact, in stick, held by one penalty ``eps = penalty_pa_per_m``: on its
+        mean gap, ``(eps / A_s) D_a D_b^T`` with ``D_a = sum_q N_a n dA`` (Eq. (C1) linearised),
+        and tangentially at its points, ``sum_q N_a N_b dA eps (I - n n^T)``; the geometry, area
+        and normal of ``result`` frozen (the prestress terms ``p/r`` and ``d dA/du`` of
+        ``tangent`` are left out); symmetric positive semi-definite (a stiffness: add it to K).
         """
-        eps_t = self.eps_t if stick_penalty_pa_per_m is None else float(stick_penalty_pa_per_m)
+        eps = float(penalty_pa_per_m)
         f = np.flatnonzero(result.face_pressure_pa > 0.0)
         n, dA = result.normal[f], (result.qp_area_m2 * result.active)[f]
         d = _shape_weighted(n, dA)
-        normal = (self.eps_n / dA.sum(axis=1))[:, None, None, None, None] * np.einsum(
-            "sai,sbj->saibj", d, d)
-        tangential = np.einsum("qab,sqij->saibj", _NN, eps_t * dA[..., None, None]
+        normal = (eps / dA.sum(axis=1))[:, None, None, None, None] * np.einsum("sai,sbj->saibj", d, d)
+        tangential = np.einsum("qab,sqij->saibj", _NN, eps * dA[..., None, None]
                                * (np.eye(3) - n[..., :, None] * n[..., None, :]), optimize=True)
         return _assemble_blocks(self.dofs[f], (normal + tangential).reshape(-1, 18, 18), self.ndof)
 
-    def base_motion_load(self, result: ContactResult,
-                         stick_penalty_pa_per_m: float | None = None) -> NDArray[np.float64]:
+    def base_motion_load(self, result: ContactResult, penalty_pa_per_m: float) -> NDArray[np.float64]:
         """Load on the skin (3n, 3) per unit translation of the handle along x, y, z (N/m):
         ``K_c T`` with ``T`` the rigid translation of every node (``harmonic_stiffness``)."""
-        k_c = self.harmonic_stiffness(result, stick_penalty_pa_per_m)
+        k_c = self.harmonic_stiffness(result, penalty_pa_per_m)
         return np.asarray(k_c @ _rigid_translation(len(self.nodes)))
 
 

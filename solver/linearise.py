@@ -5,15 +5,13 @@ About the converged grip state the reduced system is
     (K + i w C - w^2 M) z = F_e U_h,
 
 K: tangent of tissue (material + geometric, with the prestress), skin, joints, the shoulder
-ground springs and the contact in stick (normal and tangential penalty); M: consistent mass of
+ground springs and the contact in stick (``BOND_PENALTY_FACTOR``); M: consistent mass of
 tissue and skin plus the rigid bones' mass and inertia; C: Rayleigh damping alpha M + beta K per
 tissue and skin plus the joint dampers. Under base motion the handle and the anchors of the
 shoulder's ground springs move together by U_h along axis e (as CalculiX's ``*BASE MOTION``
 drives every support), so the load is F_e = B^T (K_contact + K_ground) L_e with L_e the unit
 translation. ``alpha M`` acts on absolute velocity, ``beta K_tissue`` on deformation only (the
-tissue stiffness annihilates rigid translation); neither damps the contact springs. In the
-harmonic step every contact point in contact sticks, with the tangential stiffness equal to the
-normal penalty (docs/contact.md: a tenth of it would add ~7 % shear compliance). The grip
+tissue stiffness annihilates rigid translation); neither damps the contact springs. The grip
 moments stay applied as conservative loads, so their load stiffness is part of K.
 """
 
@@ -37,6 +35,16 @@ from solver.result import (HarmonicPoint, HarmonicResult, MeasuredResponse, Poin
                            SweepAccuracy)
 from solver.system import HandArmSystem
 
+BOND_PENALTY_FACTOR = 300.0
+"""The skin in contact sticks to the handle in the harmonic step: every face in contact is held
+normally (on its mean gap) and tangentially (at its points) by this many times the grip's
+penalty (``HandArmSystem.penalty_pa_per_m``, 10 times the hand tissue's initial Young's modulus
+per mm, chosen for the grip's Newton), so that the bond, not the penalty, sets the modes. With
+the grip's penalty itself the pads' strain-stiffened tissue (``havsim2026_pressure``) was
+not much softer than the interface's penalty, and the lowest 14 modes of the coarse 30 N model
+lay up to 14 % below the bond's; at 300 times they lie within 0.5 % of a ten times stiffer bond
+(a test; docs/harmonic.md, "The contact bond")."""
+
 
 @dataclass
 class LinearSystem:
@@ -48,15 +56,21 @@ class LinearSystem:
     F: NDArray[np.float64]
 
 
-def linearise(system: HandArmSystem, state: GripState) -> LinearSystem:
-    """Assemble K, C, M and the base-motion loads of MODEL.md 4.2 at the gripped state."""
+def bond_penalty_pa_per_m(system: HandArmSystem) -> float:
+    """Penalty (Pa/m) of the contact in stick in the harmonic step (``BOND_PENALTY_FACTOR``)."""
+    return BOND_PENALTY_FACTOR * system.penalty_pa_per_m
+
+
+def linearise(system: HandArmSystem, state: GripState, bond_pa_per_m: float | None = None) -> LinearSystem:
+    """Assemble K, C, M and the base-motion loads of MODEL.md 4.2 at the gripped state; the
+    contact in stick held by ``bond_pa_per_m`` (default ``bond_penalty_pa_per_m``)."""
     p, u, bodies = system.params, state.u, system.bodies
     n = system.n_nodes
     c = state.contact
     k_regions = [system.solid.stiffness_of_region(u, i) for i in range(len(TISSUE_REGIONS))]
     _, k_skin = system.skin.residual_and_tangent(u)
-    stick = system.penalty_pa_per_m
-    k_contact = system.contact.harmonic_stiffness(c, stick_penalty_pa_per_m=stick)
+    bond = bond_penalty_pa_per_m(system) if bond_pa_per_m is None else bond_pa_per_m
+    k_contact = system.contact.harmonic_stiffness(c, bond)
     _, k_self, _ = system.self_contact.evaluate(u)
     k_full = (sum(k_regions) + k_skin + system.ground + k_contact - k_self).tocsr()
     _, K = bodies.reduce(state.evaluation.nodal_force, k_full)
@@ -79,7 +93,7 @@ def linearise(system: HandArmSystem, state: GripState) -> LinearSystem:
     translation = np.zeros((3 * n, 3))
     for e in range(3):
         translation[e::3, e] = 1.0
-    support = system.contact.base_motion_load(c, stick_penalty_pa_per_m=stick) + system.ground @ translation
+    support = system.contact.base_motion_load(c, bond) + system.ground @ translation
     F = bodies.tangent_map().T @ support
     return LinearSystem(K, C, M, np.asarray(F))
 

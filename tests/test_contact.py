@@ -342,30 +342,31 @@ def test_friction_sticks_below_and_slides_at_mu_n() -> None:
 # ------------------------------------------------------------------------------ harmonic
 def test_harmonic_stiffness_and_base_motion_load() -> None:
     """K_c is symmetric PSD; base_motion_load = K_c T (rigid translation T); in a committed stick
-    state it is -tangent T up to the prestress terms (p/r, current area) of a few per cent; the
-    resultant in z is eps_n sum_s (sum_q n_z dA)^2 / A_s + eps_t sum (1 - n_z^2) dA (the penalty on
-    each face's mean gap, Eq. (C1), and the stick penalty at its points). With eps_t = eps_n it
-    is below eps_n A by the spread of the normals within each face (Cauchy-Schwarz)."""
+    state with the grip's penalties it is -tangent T up to the prestress terms (p/r, current area)
+    of a few per cent; the resultant in z is eps sum_s (sum_q n_z dA)^2 / A_s + eps sum (1 - n_z^2)
+    dA (the penalty on each face's mean gap, Eq. (C1), and at its points), below eps A by the
+    spread of the normals within each face (Cauchy-Schwarz), and linear in eps."""
     c, u = wavy_state(2)
     res = c.evaluate(u)
     c.commit(res)
     res = c.evaluate(u)
-    kc = c.harmonic_stiffness(res)
+    kc = c.harmonic_stiffness(res, c.eps_n)
     assert abs(kc - kc.T).max() < 1e-9 * abs(kc).max()
     v = np.random.default_rng(3).standard_normal(kc.shape[0])
     assert v @ (kc @ v) > 0
     t = np.tile(np.eye(3), (len(c.nodes), 1))
-    load = c.base_motion_load(res)
+    load = c.base_motion_load(res, c.eps_n)
     assert np.allclose(load, kc @ t, rtol=0, atol=1e-12 * abs(load).max())
     nz2 = res.normal[..., 2] ** 2
     dA = res.qp_area_m2 * res.active
     normal = np.sum((res.normal[..., 2] * dA).sum(axis=1) ** 2 / np.maximum(dA.sum(axis=1), 1e-300))
-    expected = c.eps_n * normal + c.eps_t * np.sum((1 - nz2) * dA)
-    assert load[2::3, 2].sum() == pytest.approx(expected, rel=1e-12)
-    stiff = c.base_motion_load(res, stick_penalty_pa_per_m=c.eps_n)[2::3, 2].sum()
-    assert 0.99 * c.eps_n * dA.sum() < stiff < c.eps_n * dA.sum()
+    assert load[2::3, 2].sum() == pytest.approx(c.eps_n * (normal + np.sum((1 - nz2) * dA)), rel=1e-12)
+    assert 0.99 * c.eps_n * dA.sum() < load[2::3, 2].sum() < c.eps_n * dA.sum()
+    np.testing.assert_allclose(c.base_motion_load(res, 300 * c.eps_n), 300 * load, rtol=1e-12,
+                               atol=1e-12 * 300 * abs(load).max())
+    grip_stiffness = c.eps_n * normal + c.eps_t * np.sum((1 - nz2) * dA)
     consistent = -(res.tangent @ t)
-    assert np.linalg.norm(consistent[:, 2] - load[:, 2]) < 0.05 * np.linalg.norm(load[:, 2])
+    assert consistent[2::3, 2].sum() == pytest.approx(grip_stiffness, rel=0.05)
 
 
 # ---------------------------------------------------------------------------- self-contact

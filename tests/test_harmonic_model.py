@@ -10,7 +10,8 @@ from solver import excitation
 from solver.excitation import TABLE3_EULER_DEG
 from solver.grip import GripSolver
 from solver.harmonic import frequency_response
-from solver.linearise import arm_on_supports, harmonic_result, linearise, output_selector
+from solver.linearise import (arm_on_supports, bond_penalty_pa_per_m, harmonic_result, linearise,
+                              output_selector)
 from solver.request import Harmonic
 from solver.system import HandArmSystem
 
@@ -54,6 +55,15 @@ def test_hinge_locks_are_stiff_enough_not_to_set_the_modes(model):
                                rtol=0.01)
 
 
+def test_contact_bond_is_stiff_enough_not_to_set_the_modes(model):
+    """The contact in stick is a penalty bond (``solver.linearise.BOND_PENALTY_FACTOR``): ten
+    times stiffer, the lowest 14 modes move by under 1 %. With the grip's own penalty (a factor
+    of 1) they lay up to 15 % lower (docs/harmonic.md), which this test, run with it, fails on."""
+    system, state, lin, _, _ = model
+    stiffer = linearise(system, state, bond_pa_per_m=10.0 * bond_penalty_pa_per_m(system))
+    np.testing.assert_allclose(_lowest_frequencies_hz(stiffer), _lowest_frequencies_hz(lin), rtol=0.01)
+
+
 def test_high_frequency_isolation_of_the_arm(model):
     """Above 200 Hz the rss transmissibility of upper arm, forearm and wrist is far below 1."""
     *_, reduced = model
@@ -63,8 +73,8 @@ def test_high_frequency_isolation_of_the_arm(model):
 
 @pytest.mark.xfail(strict=True, reason="the shoulder point lies 18 mm from the shoulder's ground springs, "
                    "which move with the base and, at havsim2026's calibrated 309 kN/m (kept by the default "
-                   "havsim2026_pressure), carry it along: rss 0.505 at 200 Hz falling to 0.21 at 500 Hz "
-                   "(0.502 and 0.22 with havsim2026; docs/harmonic.md)")
+                   "havsim2026_pressure), carry it along: rss 0.506 at 200 Hz falling to 0.21 at 500 Hz "
+                   "(docs/harmonic.md)")
 def test_high_frequency_isolation_at_the_shoulder(model):
     *_, reduced = model
     rss = excitation.rss_transmissibility(reduced.transfer)
@@ -79,8 +89,8 @@ def test_low_frequency_limit_of_the_rss(model):
 
 @pytest.mark.xfail(strict=True, reason="the lowest mode, the elbow swinging sideways (x) about the "
                    "shoulder-hand line, lies at 2.6 Hz with the default set, whose arm part is havsim2026's (1.6 Hz "
-                   "with wang2022), and lifts the same-axis x transmissibility at 1 Hz to 1.20 / 1.21 at upper "
-                   "arm and forearm (rss 1.08; docs/harmonic.md)")
+                   "with wang2022), and lifts the same-axis x transmissibility at 1 Hz to 1.194 / 1.196 at upper "
+                   "arm and forearm (rss 1.07; docs/harmonic.md)")
 def test_low_frequency_limit_per_axis(model):
     *_, reduced = model
     T = excitation.transmissibility(reduced.transfer)
@@ -112,8 +122,8 @@ def test_arm_mode_along_the_upper_arm_where_mass_and_stiffness_put_it(model):
 
 
 @pytest.mark.xfail(strict=True, reason="shoulder, upper arm and forearm pass (y dominates their principal "
-                   "rss peaks, 1.05 to 1.13 times the y estimate); the wrist's largest rss peak is the hand's "
-                   "mode near 11 Hz (0.51 times it), which only a wrist damper 5 to 15 times Table 2's puts "
+                   "rss peaks, 1.05 to 1.12 times the y estimate); the wrist's largest rss peak is the hand's "
+                   "mode near 12 Hz (0.56 times it), which only a wrist damper well above Table 2's puts "
                    "below the arm's peak (docs/harmonic.md, scripts/harmonic_study.py)")
 def test_principal_arm_resonance_where_mass_and_stiffness_put_it(model):
     """The issue's criterion in full: at all four arm points, the principal rss resonance
