@@ -27,13 +27,13 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from solver import MODEL_VERSION, excitation, parameters  # noqa: E402
+from solver import MODEL_VERSION, excitation  # noqa: E402
 from solver.errors import InvalidModelError  # noqa: E402
 from solver.grip import GripSolver, GripState  # noqa: E402
 from solver.harmonic import frequency_response  # noqa: E402
 from solver.linearise import linearise, output_selector  # noqa: E402
 from solver.mesh import build_mesh  # noqa: E402
-from solver.parameters import DEFAULT_SET, Parameters  # noqa: E402
+from solver.parameters import DEFAULT_SET, Parameters, load_set  # noqa: E402
 from solver.request import SimulationRequest  # noqa: E402
 from solver.system import HandArmSystem  # noqa: E402
 
@@ -156,7 +156,7 @@ def main(argv: list[str]) -> None:
     if args.out is not None:
         args.out.write_text(json.dumps({"model_version": MODEL_VERSION, "resolution": args.resolution,
                                         "grip_force_n": args.grip_force_n, "parameter_set": args.parameter_set,
-                                        "parameter_set_version": parameters.load_set(args.parameter_set).version,
+                                        "parameter_set_version": load_set(args.parameter_set).version,
                                         "variants": results}, indent=1) + "\n")
     print(f"{args.parameter_set}, {args.resolution} mesh, {args.grip_force_n:g} N\n")
     print(table(results))

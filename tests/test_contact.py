@@ -342,8 +342,8 @@ def test_friction_sticks_below_and_slides_at_mu_n() -> None:
 # ------------------------------------------------------------------------------ harmonic
 def test_harmonic_stiffness_and_base_motion_load() -> None:
     """K_c is symmetric PSD; base_motion_load = K_c T (rigid translation T); in a committed stick
-    state with the grip's penalties it is -tangent T up to the prestress terms (p/r, current area)
-    of a few per cent; the resultant in z is eps sum_s (sum_q n_z dA)^2 / A_s + eps sum (1 - n_z^2)
+    state it is -tangent T of a grip whose stick slope equals its normal penalty, up to the
+    prestress terms (p/r, current area) of a few per cent; the resultant in z is eps sum_s (sum_q n_z dA)^2 / A_s + eps sum (1 - n_z^2)
     dA (the penalty on each face's mean gap, Eq. (C1), and at its points), below eps A by the
     spread of the normals within each face (Cauchy-Schwarz), and linear in eps."""
     c, u = wavy_state(2)
@@ -364,9 +364,9 @@ def test_harmonic_stiffness_and_base_motion_load() -> None:
     assert 0.99 * c.eps_n * dA.sum() < load[2::3, 2].sum() < c.eps_n * dA.sum()
     np.testing.assert_allclose(c.base_motion_load(res, 300 * c.eps_n), 300 * load, rtol=1e-12,
                                atol=1e-12 * 300 * abs(load).max())
-    grip_stiffness = c.eps_n * normal + c.eps_t * np.sum((1 - nz2) * dA)
-    consistent = -(res.tangent @ t)
-    assert consistent[2::3, 2].sum() == pytest.approx(grip_stiffness, rel=0.05)
+    c.eps_t = c.eps_n                      # the grip's tangent with one penalty, as K_c has
+    consistent = -(c.evaluate(u).tangent @ t)
+    assert np.linalg.norm(consistent[:, 2] - load[:, 2]) < 0.05 * np.linalg.norm(load[:, 2])
 
 
 # ---------------------------------------------------------------------------- self-contact
