@@ -55,7 +55,14 @@ def tenant_of(api_key: str) -> str:
 
 
 class BodyLimit:
-    """ASGI middleware: a request body over ``max_bytes`` is a 413 problem before any parsing."""
+    """ASGI middleware: a request body over ``max_bytes`` is a 413 problem before any parsing.
+
+    Before answering it reads and discards the rest of the body, up to ``max_bytes`` more (as nginx
+    discards a rejected body): a server that closes with unread data on the socket resets the
+    connection, and the client then sees a failed write or a reset instead of the 413. A body
+    declared larger still, or sent with ``Expect: 100-continue`` (never sent, since the 413 answers
+    before any 100), is rejected at once.
+    """
 
     def __init__(self, app: ASGIApp, max_bytes: int) -> None:
         self.app, self.max_bytes = app, max_bytes
@@ -64,8 +71,11 @@ class BodyLimit:
         if scope["type"] != "http" or scope["method"] in ("GET", "HEAD", "DELETE", "OPTIONS"):
             await self.app(scope, receive, send)
             return
-        declared = dict(scope["headers"]).get(b"content-length")
+        headers = dict(scope["headers"])
+        declared = headers.get(b"content-length")
         if declared is not None and declared.isdigit() and int(declared) > self.max_bytes:
+            if int(declared) <= 2 * self.max_bytes and headers.get(b"expect", b"").lower() != b"100-continue":
+                await self._drain(receive, 0)
             await self._reject(send, int(declared))
             return
         chunks, total, more = [], 0, True
@@ -75,11 +85,13 @@ class BodyLimit:
                 return
             chunk = message.get("body", b"")
             total += len(chunk)
+            more = message.get("more_body", False)
             if total > self.max_bytes:
+                if more:
+                    await self._drain(receive, total)
                 await self._reject(send, None)
                 return
             chunks.append(chunk)
-            more = message.get("more_body", False)
         body, replayed = b"".join(chunks), False
 
         async def replay() -> Message:
@@ -90,6 +102,14 @@ class BodyLimit:
             return {"type": "http.request", "body": body, "more_body": False}
 
         await self.app(scope, replay, send)
+
+    async def _drain(self, receive: Receive, total: int) -> None:
+        """Read and drop the body's remaining messages while ``total`` stays within twice the limit."""
+        while total <= 2 * self.max_bytes:
+            message = await receive()
+            total += len(message.get("body", b""))
+            if message["type"] == "http.disconnect" or not message.get("more_body", False):
+                return
 
     async def _reject(self, send: Send, size: int | None) -> None:
         body = problems.body_too_large(self.max_bytes, size)

@@ -6,13 +6,14 @@ from __future__ import annotations
 import csv
 import io
 import json
+import socket
 import time
 from typing import Any
 
 import httpx
 import pytest
 
-from conftest import COARSE, Api
+from conftest import COARSE, KEYS, Api
 from solver.request import SimulationRequest
 from solver.result import (HarmonicPoint, HarmonicResult, PointTransmissibility, Provenance, SimulationResult,
                            SweepAccuracy)
@@ -175,6 +176,31 @@ def test_body_over_the_size_limit_is_413(api: Api) -> None:
     assert assert_problem(r, 413, "body-too-large")["errors"][0]["bound"] == {"max_bytes": limit}
     assert job_ids(api.alice) == []
 
+
+
+def raw_post(api: Api, content_length: int, body: bytes, extra_headers: str = "") -> bytes:
+    """POST over a bare socket (all of ``body`` written first), then everything the server sends.
+    A failed write or a reset while reading raises, as it would for the client."""
+    host, port = api.url.removeprefix("http://").split(":")
+    with socket.create_connection((host, int(port)), timeout=30) as s:
+        s.sendall((f"POST /v1/simulations HTTP/1.1\r\nHost: {host}\r\nAuthorization: Bearer {KEYS[0]}\r\n"
+                   f"Content-Type: application/json\r\nContent-Length: {content_length}\r\n{extra_headers}\r\n"
+                   ).encode() + body)
+        received = b""
+        while chunk := s.recv(1 << 16):
+            received += chunk
+    return received
+
+
+def test_an_oversized_body_is_read_to_its_end_before_the_413(api: Api) -> None:
+    """Closing with the body unread would reset the connection under the client's write."""
+    limit = api.settings.max_body_bytes
+    for size in (limit + 10, 2 * limit):
+        assert raw_post(api, size, b"x" * size).startswith(b"HTTP/1.1 413 ")
+    # no body is waited for when the declared size is beyond the drain, or the client awaits a 100
+    assert raw_post(api, 2 * limit + 1, b"").startswith(b"HTTP/1.1 413 ")
+    assert raw_post(api, limit + 10, b"", "Expect: 100-continue\r\n").startswith(b"HTTP/1.1 413 ")
+    assert job_ids(api.alice) == []
 
 # ---- nothing lost when a request fails ---------------------------------------------------------
 
