@@ -9,15 +9,19 @@ in their own process group, so a test can SIGKILL a whole worker (main process a
 One solver fixture: ``coarse_grip_30n``, the coarse 30 N grip with the default set, solved once
 per session for the modules that read it (grip, harmonic).
 
-Background work: a test module that defines ``start_in_background(workdir)`` (the ccx
-cross-check: about seven minutes, mostly ccx's single-threaded SPOOLES on one core) has it
-started in a thread as soon as collection ends, and its tests moved to the end of the session,
-so the run overlaps the rest of the suite; the module's fixture takes the outcome with
-``background_result(request)``, which waits for it and re-raises what it raised.
+Background work: a test module that defines ``start_in_background(workdir)`` and names the
+fixture that takes its outcome in ``BACKGROUND_FIXTURE`` has it started in a thread as soon as
+collection ends, if a selected test uses that fixture, and those tests moved to the end of the
+session, so the work overlaps the rest of the suite; the fixture takes the outcome with
+``background_result(request)``, which waits for it and re-raises what it raised. The ccx
+cross-check (about seven minutes, mostly ccx's single-threaded SPOOLES on one core) and the
+grip's mesh study (the default mesh at Table 4's forces and the fine mesh at 20 N, in a process
+of its own through ``in_subprocess``) run so.
 """
 
 from __future__ import annotations
 
+import multiprocessing
 import os
 import signal
 import socket
@@ -25,11 +29,13 @@ import subprocess
 import sys
 import threading
 import time
+import traceback
 import uuid
 from concurrent.futures import Future
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
-from typing import Any, Callable, Iterator
+from multiprocessing.connection import Connection
+from typing import Any, Callable, Iterator, TypeVar
 
 import httpx
 import pytest
@@ -58,19 +64,22 @@ _ENV_NAMES = {"redis_url": "HAVSIM_REDIS_URL", "data_dir": "HAVSIM_DATA_DIR", "k
 
 
 _BACKGROUND = pytest.StashKey[dict]()
+T = TypeVar("T")
 
 
 def _background_modules(items: list[pytest.Item]) -> dict[Any, list[pytest.Item]]:
+    """Modules with background work that a selected test needs, and those tests."""
     modules: dict[Any, list[pytest.Item]] = {}
     for item in items:
         module = getattr(item, "module", None)
-        if module is not None and hasattr(module, "start_in_background"):
+        name = getattr(module, "BACKGROUND_FIXTURE", None)
+        if name is not None and name in getattr(item, "fixturenames", ()):
             modules.setdefault(module, []).append(item)
     return modules
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """Move the tests of modules with background work to the end of the session."""
+    """Move the tests that wait for background work to the end of the session."""
     late = [item for group in _background_modules(items).values() for item in group]
     items[:] = [item for item in items if item not in late] + late
 
@@ -104,6 +113,38 @@ def background_result(request: pytest.FixtureRequest) -> Any:
     """The outcome of the requesting module's background work (waits for it to end)."""
     future: Future = request.config.stash[_BACKGROUND][request.module.__name__]
     return future.result()
+
+
+def in_subprocess(work: Callable[[], T]) -> T:
+    """``work()`` in a fresh Python process (spawned, daemonic), its return value pickled back.
+
+    Solver work there runs beside the session's own without sharing its interpreter lock, on
+    the core the session's Python leaves idle; an aborted session does not wait for it.
+    ``work`` must be importable by name (a module-level function). A failure is re-raised
+    as a ``RuntimeError`` carrying the child's traceback."""
+    context = multiprocessing.get_context("spawn")
+    receiver, sender = context.Pipe(duplex=False)
+    child = context.Process(target=_send_outcome, args=(sender, work), daemon=True, name="background")
+    child.start()
+    sender.close()
+    try:
+        ok, outcome = receiver.recv()
+    except EOFError:
+        child.join()
+        raise RuntimeError(f"the background process ended without a result (exit code {child.exitcode})") from None
+    child.join()
+    if not ok:
+        raise RuntimeError(f"background work failed:\n{outcome}")
+    return outcome
+
+
+def _send_outcome(sender: Connection, work: Callable[[], Any]) -> None:
+    try:
+        outcome = (True, work())
+    except BaseException:
+        outcome = (False, traceback.format_exc())
+    sender.send(outcome)
+    sender.close()
 
 
 @pytest.fixture(scope="session")

@@ -31,6 +31,10 @@ docs/calculix.md); its POLYNOMIAL N=2 and N=3 cards themselves are checked on on
 ``tests/test_export.py``."""
 
 
+BACKGROUND_FIXTURE = "coarse"
+"""The fixture that takes ``start_in_background``'s outcome (conftest)."""
+
+
 def start_in_background(workdir: Path) -> CrossCheck | None:
     """The coarse 30 N grip in havsim and its deck in ccx under havsim's moments (None without
     ccx). Started by conftest as the session begins, beside the other tests: ccx's SPOOLES

@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import scipy.sparse as sp
 
+from conftest import background_result, in_subprocess
 from solver import pipeline
 from solver.grip import ALPHA, GripSettings, GripSolver, _BorderedFactor
 from solver.post import grip_result
@@ -123,9 +126,29 @@ def test_result_document_reports_the_grip(coarse_grip_30n):
     assert p.max() > 0
 
 
+BACKGROUND_FIXTURE = "mesh_study"
+"""The fixture that takes ``start_in_background``'s outcome (conftest)."""
+
+
+def _mesh_study() -> dict[str, object]:
+    """The default mesh at Table 4's forces and the fine mesh at 20 N."""
+    return {"default": _grips_at_table4_forces("default"), "fine_20n": pipeline.run(_request(20.0, "fine")).result.grip}
+
+
+def start_in_background(workdir: Path) -> dict[str, object]:
+    """The mesh study's five grips (about ten minutes) in a process of their own, started by
+    conftest as the session begins, beside the other tests."""
+    return in_subprocess(_mesh_study)
+
+
 @pytest.fixture(scope="module")
-def default_sweep() -> dict[float, GripResult]:
-    return _grips_at_table4_forces("default")
+def mesh_study(request) -> dict[str, object]:
+    return background_result(request)
+
+
+@pytest.fixture(scope="module")
+def default_sweep(mesh_study) -> dict[float, GripResult]:
+    return mesh_study["default"]
 
 
 @pytest.mark.slow
@@ -171,8 +194,8 @@ def test_default_mesh_sensor_peaks_rise_with_force_highest_under_index_and_middl
 
 
 @pytest.fixture(scope="module")
-def fine_20n() -> GripResult:
-    return pipeline.run(_request(20.0, "fine")).result.grip
+def fine_20n(mesh_study) -> GripResult:
+    return mesh_study["fine_20n"]
 
 
 def _fine_to_default(fine: GripResult, default: GripResult, measure: str) -> dict[str, float]:
