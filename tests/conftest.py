@@ -104,9 +104,9 @@ def pytest_collection_finish(session: pytest.Session) -> None:
     if not modules or session.config.option.collectonly:
         return
     tmp = session.config._tmp_path_factory                 # the tmp_path_factory fixture's own
-    session.config.stash[_BACKGROUND] = {
-        module.__name__: _in_thread(lambda m=module: m.start_in_background(tmp.mktemp(m.__name__.rpartition(".")[2])))
-        for module in modules}
+    workdirs = {module: tmp.mktemp(module.__name__.rpartition(".")[2]) for module in modules}   # not in threads:
+    session.config.stash[_BACKGROUND] = {                  # the base directory is made on first use
+        module.__name__: _in_thread(lambda m=module: m.start_in_background(workdirs[m])) for module in modules}
 
 
 def background_result(request: pytest.FixtureRequest) -> Any:
