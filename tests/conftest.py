@@ -15,8 +15,10 @@ collection ends, if a selected test uses that fixture, and those tests moved to 
 session, so the work overlaps the rest of the suite; the fixture takes the outcome with
 ``background_result(request)``, which waits for it and re-raises what it raised. The ccx
 cross-check (about seven minutes, mostly ccx's single-threaded SPOOLES on one core) and the
-grip's mesh study (the default mesh at Table 4's forces and the fine mesh at 20 N, in a process
-of its own through ``in_subprocess``) run so.
+grip's mesh study (the default mesh at Table 4's forces and the fine mesh at 20 N, 10 to 15
+minutes, in a process of its own through ``in_subprocess``) run so. With the mesh study in the
+background the whole suite took 24:17 against 27:01 with it in line (fresh clones, 2 cores,
+2026-12-21): the other tests ran slower beside it, but no core waited.
 """
 
 from __future__ import annotations
@@ -118,8 +120,8 @@ def background_result(request: pytest.FixtureRequest) -> Any:
 def in_subprocess(work: Callable[[], T]) -> T:
     """``work()`` in a fresh Python process (spawned, daemonic), its return value pickled back.
 
-    Solver work there runs beside the session's own without sharing its interpreter lock, on
-    the core the session's Python leaves idle; an aborted session does not wait for it.
+    Solver work there runs beside the session's own without sharing its interpreter lock; an
+    aborted session does not wait for it.
     ``work`` must be importable by name (a module-level function). A failure is re-raised
     as a ``RuntimeError`` carrying the child's traceback."""
     context = multiprocessing.get_context("spawn")

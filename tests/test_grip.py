@@ -136,7 +136,7 @@ def _mesh_study() -> dict[str, object]:
 
 
 def start_in_background(workdir: Path) -> dict[str, object]:
-    """The mesh study's five grips (about ten minutes) in a process of their own, started by
+    """The mesh study's five grips (10 to 15 minutes) in a process of their own, started by
     conftest as the session begins, beside the other tests."""
     return in_subprocess(_mesh_study)
 
