@@ -66,6 +66,7 @@ class BodyLimit:
 
     def __init__(self, app: ASGIApp, max_bytes: int) -> None:
         self.app, self.max_bytes = app, max_bytes
+        self.drain_bytes = 2 * max_bytes          # the most of a rejected body read before the 413
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http" or scope["method"] in ("GET", "HEAD", "DELETE", "OPTIONS"):
@@ -74,7 +75,7 @@ class BodyLimit:
         headers = dict(scope["headers"])
         declared = headers.get(b"content-length")
         if declared is not None and declared.isdigit() and int(declared) > self.max_bytes:
-            if int(declared) <= 2 * self.max_bytes and headers.get(b"expect", b"").lower() != b"100-continue":
+            if int(declared) <= self.drain_bytes and headers.get(b"expect", b"").lower() != b"100-continue":
                 await self._drain(receive, 0)
             await self._reject(send, int(declared))
             return
@@ -104,8 +105,8 @@ class BodyLimit:
         await self.app(scope, replay, send)
 
     async def _drain(self, receive: Receive, total: int) -> None:
-        """Read and drop the body's remaining messages while ``total`` stays within twice the limit."""
-        while total <= 2 * self.max_bytes:
+        """Read and drop the body's remaining messages while ``total`` stays within ``drain_bytes``."""
+        while total <= self.drain_bytes:
             message = await receive()
             total += len(message.get("body", b""))
             if message["type"] == "http.disconnect" or not message.get("more_body", False):

@@ -177,7 +177,6 @@ def test_body_over_the_size_limit_is_413(api: Api) -> None:
     assert job_ids(api.alice) == []
 
 
-
 def raw_post(api: Api, content_length: int, body: bytes, extra_headers: str = "") -> bytes:
     """POST over a bare socket (all of ``body`` written first), then everything the server sends.
     A failed write or a reset while reading raises, as it would for the client."""
@@ -201,6 +200,7 @@ def test_an_oversized_body_is_read_to_its_end_before_the_413(api: Api) -> None:
     assert raw_post(api, 2 * limit + 1, b"").startswith(b"HTTP/1.1 413 ")
     assert raw_post(api, limit + 10, b"", "Expect: 100-continue\r\n").startswith(b"HTTP/1.1 413 ")
     assert job_ids(api.alice) == []
+
 
 # ---- nothing lost when a request fails ---------------------------------------------------------
 
