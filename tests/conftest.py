@@ -19,12 +19,22 @@ grip's mesh study (the default mesh at Table 4's forces and the fine mesh at 20 
 minutes, in a process of its own through ``in_subprocess``) run so. With the mesh study in the
 background the whole suite took 24:17 against 27:01 with it in line (fresh clones, 2 cores,
 2026-12-21): the other tests ran slower beside it, but no core waited.
+
+Threads: the session runs three to five CPU-bound processes at once on a machine of a few
+cores (this one, the background work's, ccx, workers), so every BLAS, MKL and OpenMP pool is set
+to one thread here, before numpy loads, unless the environment already sets it; children
+inherit it. Three coarse grips at once on the 2-core machine took 89.5 s each with two threads
+per process and 45.5 s with one (2026-12-21): idle pool threads spin for the cores the others need.
 """
 
 from __future__ import annotations
 
-import multiprocessing
 import os
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import multiprocessing
 import signal
 import socket
 import subprocess

@@ -10,12 +10,14 @@ same comparison on any mesh (docs/calculix.md has the default mesh's, where the 
 from __future__ import annotations
 
 import shutil
+from functools import partial
 from pathlib import Path
 
+import numpy as np
 import pytest
 
-from conftest import background_result
-from solver.export.crosscheck import CrossCheck, crosscheck
+from conftest import background_result, in_subprocess
+from solver.export.crosscheck import crosscheck
 from solver.request import SimulationRequest
 
 pytestmark = [pytest.mark.slow,
@@ -35,19 +37,26 @@ BACKGROUND_FIXTURE = "coarse"
 """The fixture that takes ``start_in_background``'s outcome (conftest)."""
 
 
-def start_in_background(workdir: Path) -> CrossCheck | None:
-    """The coarse 30 N grip in havsim and its deck in ccx under havsim's moments (None without
-    ccx). Started by conftest as the session begins, beside the other tests: ccx's SPOOLES
-    runs on one core for about six minutes."""
-    if shutil.which("ccx") is None:
-        return None
+def _crosscheck_figures(workdir: Path) -> dict[str, dict[str, np.ndarray]]:
+    """The compared figures of the coarse 30 N grip in havsim and its deck in ccx under havsim's
+    moments: ``{"force_n": ..., "peak_kpa": ...}`` of ``CrossCheck``."""
     request = SimulationRequest.model_validate({"grip_force_n": 30, "mesh": {"resolution": "coarse"},
                                                 "materials": {"parameter_set": CROSSCHECK_SET}})
-    return crosscheck(request, workdir)
+    check = crosscheck(request, workdir)
+    return {"force_n": check.force_n, "peak_kpa": check.peak_kpa}
+
+
+def start_in_background(workdir: Path) -> dict[str, dict[str, np.ndarray]] | None:
+    """``_crosscheck_figures`` (None without ccx), in a process of its own started by conftest as
+    the session begins, beside the other tests: ccx's SPOOLES runs on one core for about six
+    minutes."""
+    if shutil.which("ccx") is None:
+        return None
+    return in_subprocess(partial(_crosscheck_figures, workdir))
 
 
 @pytest.fixture(scope="module")
-def coarse(request) -> CrossCheck:
+def coarse(request) -> dict[str, dict[str, np.ndarray]]:
     return background_result(request)
 
 
@@ -55,7 +64,7 @@ def test_ccx_agrees_with_havsim_on_the_fingers_contact_force(coarse):
     """Measured 2026-12-14 (model 0.4.0): ccx 27.98 N against havsim 29.19 N, -4.2 % (index /
     middle / ring / little -3.0 / -9.2 / -2.6 / +3.8 %); model 0.3's collocated contact gave
     -5.8 %. On the default mesh (2026-12-20, model 0.5.0) 27.69 N against 29.09 N, -4.8 %."""
-    assert coarse.force_n["ccx"].sum() == pytest.approx(coarse.force_n["havsim"].sum(), rel=0.05)
+    assert coarse["force_n"]["ccx"].sum() == pytest.approx(coarse["force_n"]["havsim"].sum(), rel=0.05)
 
 
 @pytest.mark.xfail(strict=True, raises=AssertionError,
@@ -66,4 +75,4 @@ def test_ccx_agrees_with_havsim_on_the_fingers_contact_force(coarse):
                    "the largest within 3 % (docs/calculix.md)")
 def test_ccx_agrees_with_havsim_on_the_peak_pressure(coarse):
     """The largest face-mean peak over the four fingers within 15 %."""
-    assert coarse.peak_kpa["ccx"].max() == pytest.approx(coarse.peak_kpa["havsim"].max(), rel=0.15)
+    assert coarse["peak_kpa"]["ccx"].max() == pytest.approx(coarse["peak_kpa"]["havsim"].max(), rel=0.15)

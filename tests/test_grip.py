@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -21,11 +23,6 @@ from solver.system import HandArmSystem
 
 def _request(force: float, resolution: str = "coarse") -> SimulationRequest:
     return SimulationRequest.model_validate({"grip_force_n": force, "mesh": {"resolution": resolution}})
-
-
-def _grips_at_table4_forces(resolution: str) -> dict[float, GripResult]:
-    """The grip results at the grip forces of Table 4."""
-    return {force: pipeline.run(_request(force, resolution)).result.grip for force in (5.0, 10.0, 20.0, 40.0)}
 
 
 def _peaks(grips: dict[float, GripResult], measure: str = "max_pressure_kpa") -> dict[float, dict[str, float]]:
@@ -129,26 +126,34 @@ def test_result_document_reports_the_grip(coarse_grip_30n):
 BACKGROUND_FIXTURE = "mesh_study"
 """The fixture that takes ``start_in_background``'s outcome (conftest)."""
 
+TABLE4_FORCES_N = (5.0, 10.0, 20.0, 40.0)
+MESH_STUDY = ((("fine", 20.0), ("default", 5.0)), (("default", 10.0), ("default", 20.0), ("default", 40.0)))
+"""The mesh study's grips (resolution, force): the default mesh at Table 4's forces and the fine
+mesh at 20 N, in two shares of about equal cost (with one thread each, the fine grip takes about
+as long as two default ones)."""
 
-def _mesh_study() -> dict[str, object]:
-    """The default mesh at Table 4's forces and the fine mesh at 20 N."""
-    return {"default": _grips_at_table4_forces("default"), "fine_20n": pipeline.run(_request(20.0, "fine")).result.grip}
+
+def _grips(runs: tuple[tuple[str, float], ...]) -> dict[tuple[str, float], GripResult]:
+    """The grip result of each (resolution, force)."""
+    return {(res, force): pipeline.run(_request(force, res)).result.grip for res, force in runs}
 
 
-def start_in_background(workdir: Path) -> dict[str, object]:
-    """The mesh study's five grips (10 to 15 minutes) in a process of their own, started by
-    conftest as the session begins, beside the other tests."""
-    return in_subprocess(_mesh_study)
+def start_in_background(workdir: Path) -> dict[tuple[str, float], GripResult]:
+    """The mesh study's five grips, in two processes of their own (so that both cores work on it
+    to its end), started by conftest as the session begins, beside the other tests."""
+    with ThreadPoolExecutor(len(MESH_STUDY)) as pool:
+        shares = list(pool.map(in_subprocess, [partial(_grips, runs) for runs in MESH_STUDY]))
+    return {run: grip for share in shares for run, grip in share.items()}
 
 
 @pytest.fixture(scope="module")
-def mesh_study(request) -> dict[str, object]:
+def mesh_study(request) -> dict[tuple[str, float], GripResult]:
     return background_result(request)
 
 
 @pytest.fixture(scope="module")
 def default_sweep(mesh_study) -> dict[float, GripResult]:
-    return mesh_study["default"]
+    return {force: mesh_study["default", force] for force in TABLE4_FORCES_N}
 
 
 @pytest.mark.slow
@@ -195,7 +200,7 @@ def test_default_mesh_sensor_peaks_rise_with_force_highest_under_index_and_middl
 
 @pytest.fixture(scope="module")
 def fine_20n(mesh_study) -> GripResult:
-    return mesh_study["fine_20n"]
+    return mesh_study["fine", 20.0]
 
 
 def _fine_to_default(fine: GripResult, default: GripResult, measure: str) -> dict[str, float]:

@@ -472,7 +472,8 @@ def write_inp(mesh: HandArmMesh, params: Parameters, joint_moments_n_m: dict[str
 # ---------------------------------------------------------------------------------------------
 
 def run_ccx(deck: str, workdir: str | os.PathLike, *, timeout_s: float = CCX_TIMEOUT_S) -> dict:
-    """Run ``ccx -i havsim`` on ``deck`` in ``workdir`` (created if missing), 2 OpenMP threads.
+    """Run ``ccx -i havsim`` on ``deck`` in ``workdir`` (created if missing), with
+    ``OMP_NUM_THREADS`` OpenMP threads if the environment sets it, else 2 (for its solver too).
 
     Returns ``{"workdir", "seconds", "increments", "log"}`` (log: ccx's standard output).
     Raises ``SolverError`` (stage ``ccx``) with the tail of ccx's output when ccx is not on the
@@ -485,7 +486,8 @@ def run_ccx(deck: str, workdir: str | os.PathLike, *, timeout_s: float = CCX_TIM
     if exe is None:
         raise SolverError("ccx is not on the PATH (Debian: apt-get install calculix-ccx)",
                           stage="ccx")
-    env = {**os.environ, "OMP_NUM_THREADS": "2", "CCX_NPROC_EQUATION_SOLVER": "2"}
+    threads = os.environ.get("OMP_NUM_THREADS", "2")
+    env = {**os.environ, "OMP_NUM_THREADS": threads, "CCX_NPROC_EQUATION_SOLVER": threads}
     start = time.monotonic()
     try:
         proc = subprocess.run([exe, "-i", JOB_NAME], cwd=work, env=env, capture_output=True,
