@@ -14,17 +14,19 @@ fixture that takes its outcome in ``BACKGROUND_FIXTURE`` has it started in a thr
 collection ends, if a selected test uses that fixture, and those tests moved to the end of the
 session, so the work overlaps the rest of the suite; the fixture takes the outcome with
 ``background_result(request)``, which waits for it and re-raises what it raised. The ccx
-cross-check (about seven minutes, mostly ccx's single-threaded SPOOLES on one core) and the
-grip's mesh study (the default mesh at Table 4's forces and the fine mesh at 20 N, 10 to 15
-minutes, in a process of its own through ``in_subprocess``) run so. With the mesh study in the
-background the whole suite took 24:17 against 27:01 with it in line (fresh clones, 2 cores,
-2026-12-21): the other tests ran slower beside it, but no core waited.
+cross-check (about seven minutes, mostly ccx's SPOOLES on one core) and the grip's mesh study
+(the default mesh at Table 4's forces and the fine mesh at 20 N, about 17 minutes of one core,
+split over two processes) run so, each in processes of their own through ``in_subprocess``.
 
 Threads: the session runs three to five CPU-bound processes at once on a machine of a few
 cores (this one, the background work's, ccx, workers), so every BLAS, MKL and OpenMP pool is set
 to one thread here, before numpy loads, unless the environment already sets it; children
-inherit it. Three coarse grips at once on the 2-core machine took 89.5 s each with two threads
-per process and 45.5 s with one (2026-12-21): idle pool threads spin for the cores the others need.
+inherit it. Three coarse grips at once on the 2-core machine took 85 s each with two threads per
+process and 51 s with one, two at once 57 and 33 s (``bench/bench_threads.py``,
+docs/benchmarks.md): idle pool threads spin for the cores the others need. Fresh-clone runs of
+the whole suite with its set-up (2 cores, 2026-12-21): 27:01 with the mesh study in line, 24:17
+with it in one background process; later, one after the other, 26:37 so and 21:30 with one
+thread per process and the study in two processes.
 """
 
 from __future__ import annotations

@@ -243,9 +243,10 @@ def test_iteration_count_includes_the_attempts_that_were_cut_back(coarse_grip_30
     """A load step that does not converge in ``max_iterations`` is cut back; the state's
     iteration count (the result's ``newton_iterations``) includes the failed attempt's
     iterations, each step's record only its accepted attempt. The coarse 30 N grip's first
-    step (0.25) takes about 12 iterations, so with a cap of 8 it is cut back (5 times, measured)."""
+    step (0.25) takes 11 iterations, so with a cap of 10 it is cut back (3 times, 66 iterations,
+    measured 2026-12-21; with a cap of 8, 5 times and 88 iterations)."""
     _, system, _ = coarse_grip_30n
-    settings = GripSettings(max_iterations=8, max_cutbacks=12, load_steps=(0.25,), augmentations=0)
+    settings = GripSettings(max_iterations=10, max_cutbacks=12, load_steps=(0.25,), augmentations=0)
     state = GripSolver(HandArmSystem(system.mesh, system.params), 30.0, settings).run()
     cutbacks = sum(s.cutbacks for s in state.steps)
     assert cutbacks >= 1, state.steps
