@@ -129,8 +129,8 @@ BACKGROUND_FIXTURE = "mesh_study"
 TABLE4_FORCES_N = (5.0, 10.0, 20.0, 40.0)
 MESH_STUDY = ((("fine", 20.0), ("default", 5.0)), (("default", 10.0), ("default", 20.0), ("default", 40.0)))
 """The mesh study's grips (resolution, force): the default mesh at Table 4's forces and the fine
-mesh at 20 N, in two shares of about equal cost (with one thread each, the fine grip takes about
-as long as two default ones)."""
+mesh at 20 N, in two shares of about equal cost (with one thread each the fine grip took 385 s,
+the default 20 N grip 150 s, 2026-12-21)."""
 
 
 def _grips(runs: tuple[tuple[str, float], ...]) -> dict[tuple[str, float], GripResult]:
