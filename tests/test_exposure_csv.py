@@ -274,6 +274,14 @@ def test_fast_json_falls_back_for_brackets_in_strings() -> None:
     assert assess(ExposureRequest.model_validate_json(_json(_tone()))).a8_m_s2 == plain
 
 
+
+def test_a_repeated_key_keeps_the_last_value_as_json_does() -> None:
+    """simdjson's lookup finds a repeated key's first value; the reader must agree with
+    json.loads and the model, which keep the last."""
+    text = _json(_tone()).replace('"duration_h": 2.0', '"duration_h": 2.0, "duration_h": 8.0')
+    assert request_from_json(text).tasks[0].duration_h == 8.0
+    assert ExposureRequest.model_validate_json(text).tasks[0].duration_h == 8.0
+
 # ---- command line ------------------------------------------------------------------------------
 
 def test_cli_reads_a_csv_time_history(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

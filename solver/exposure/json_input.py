@@ -7,7 +7,7 @@ with simdjson (pysimdjson) instead and copies each time-history axis straight in
 array (``Array.as_buffer``), then validates the document with the same model, so every rule
 and every error location is the model's. Whenever the fast reading does not apply (text
 simdjson rejects, an axis that is not a flat list of numbers, a top level that
-is not an object), the text goes through ``model_validate_json`` unchanged, so errors read as
+is not an object, an object with a repeated key), the text goes through ``model_validate_json`` unchanged, so errors read as
 they always did (``tasks.0.time_history.x_m_s2.17: Input should be a valid number``).
 """
 
@@ -47,8 +47,23 @@ def _fast_document(data: bytes) -> dict[str, Any] | None:
     if not isinstance(root, simdjson.Object):
         return None
     arrays = [0]
-    document = _convert(root, arrays, in_history=False)
+    try:
+        document = _convert(root, arrays, in_history=False)
+    except _RepeatedKey:
+        return None
     return document if arrays[0] == data.count(b"[") else None
+
+
+class _RepeatedKey(Exception):
+    """An object names a key twice: simdjson's lookup finds the first value, JSON readers
+    (and the model) keep the last, so the text takes the exact path."""
+
+
+def _keys(node: Any) -> list[str]:
+    keys = list(node.keys())
+    if len(set(keys)) != len(keys):
+        raise _RepeatedKey
+    return keys
 
 
 def _convert(node: Any, arrays: list[int], *, in_history: bool) -> Any:
@@ -56,7 +71,7 @@ def _convert(node: Any, arrays: list[int], *, in_history: bool) -> Any:
     if isinstance(node, simdjson.Object):
         return {key: _sample_array(node[key], arrays) if in_history and key in SAMPLE_FIELDS
                 else _convert(node[key], arrays, in_history=key == "time_history")
-                for key in node.keys()}  # node[key] is a lazy proxy; items() would convert all
+                for key in _keys(node)}  # node[key] is a lazy proxy; items() would convert all
     if isinstance(node, simdjson.Array):
         if len(node) and isinstance(node[0], simdjson.Object):  # e.g. tasks: walk each object
             arrays[0] += 1
