@@ -49,9 +49,11 @@ services:
   worker:
     <<: *havsim
     command: ["havsim", "worker", "--concurrency", "1"]
-    # Celery's warm shutdown finishes the running job; past this grace period the job's lease
-    # expires and another worker's reaper requeues it.
-    stop_grace_period: 60s
+    # Celery's warm shutdown finishes the running job. The grace period covers the hard time
+    # limit, so a redeploy waits for running jobs instead of killing them: a killed job's lease
+    # expires, another worker's reaper requeues it, and the kill costs one of its attempts.
+    # (`docker compose stop -t 0` stops at once at that price.)
+    stop_grace_period: 66m
 
 volumes:
   redis-data:

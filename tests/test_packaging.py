@@ -10,10 +10,13 @@ see the source tree.
 from __future__ import annotations
 
 import json
+import re
 import shutil
 import subprocess
 import sys
 from pathlib import Path
+
+import yaml
 
 from solver.parameters import PARAMETER_SET_DIR, available_sets
 
@@ -41,3 +44,20 @@ def test_installed_package_loads_every_shipped_parameter_set(tmp_path: Path) -> 
     installed = json.loads(out.stdout)
     assert Path(installed["dir"]).is_relative_to(target)
     assert sorted(installed["sets"]) == available_sets() == sorted(p.stem for p in PARAMETER_SET_DIR.glob("*.json"))
+
+
+def _compose_seconds(text: str) -> float:
+    """Seconds of a compose duration such as '66m', '90s' or '1h30m'."""
+    units = {"h": 3600.0, "m": 60.0, "s": 1.0}
+    parts = re.fullmatch(r"((\d+)h)?((\d+)m)?((\d+)s)?", text)
+    assert parts and text, text
+    return sum(float(n) * units[u] for n, u in ((parts[2], "h"), (parts[4], "m"), (parts[6], "s")) if n)
+
+
+def test_compose_lets_a_stopping_worker_finish_its_job() -> None:
+    """A worker stopped by a redeploy gets as long as a job may run before it is killed; a kill
+    requeues the job at the cost of one of its attempts."""
+    import yaml
+    compose = yaml.safe_load((ROOT / "docker-compose.yml").read_text())
+    hard_limit_s = float(compose["x-havsim"]["environment"]["HAVSIM_HARD_TIME_LIMIT_S"])
+    assert _compose_seconds(compose["services"]["worker"]["stop_grace_period"]) > hard_limit_s
