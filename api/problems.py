@@ -148,6 +148,22 @@ def body_too_large(limit: int, size: int | None) -> bytes:
     return json.dumps(body).encode()
 
 
+STORE_UNAVAILABLE: tuple[type[Exception], ...] = (
+    redis.exceptions.ConnectionError, redis.exceptions.TimeoutError,  # BusyLoadingError: a ConnectionError
+    redis.exceptions.ReadOnlyError, redis.exceptions.OutOfMemoryError,  # a replica; noeviction at maxmemory
+    redis.exceptions.TryAgainError, redis.exceptions.ClusterDownError,  # MasterDownError: a ClusterDownError
+    sqlite3.OperationalError)
+"""Store errors that say the store cannot serve now (503 with Retry-After), not that a request or
+the code is wrong: a full Redis (docker-compose.yml's ``noeviction``) and a replica left behind by a
+failover refuse writes with OOM and READONLY replies."""
+
+
+async def _store_down(request: Request, exc: Exception) -> JSONResponse:
+    log.error("store unavailable on %s: %s", request.url.path, exc)
+    return problem_response(503, "store-unavailable", f"the job store did not answer: {type(exc).__name__}",
+                            request.url.path, {"Retry-After": "5"})
+
+
 def install(app: FastAPI) -> None:
     """Register the handlers that turn every error into problem+json."""
 
@@ -165,13 +181,8 @@ def install(app: FastAPI) -> None:
         return problem_response(exc.status_code, slug, str(exc.detail), request.url.path,
                                 dict(exc.headers or {}))
 
-    @app.exception_handler(redis.exceptions.ConnectionError)
-    @app.exception_handler(redis.exceptions.TimeoutError)
-    @app.exception_handler(sqlite3.OperationalError)
-    async def _store_down(request: Request, exc: Exception) -> JSONResponse:
-        log.error("store unavailable on %s: %s", request.url.path, exc)
-        return problem_response(503, "store-unavailable", f"the job store did not answer: {type(exc).__name__}",
-                                request.url.path, {"Retry-After": "5"})
+    for unavailable in STORE_UNAVAILABLE:
+        app.add_exception_handler(unavailable, _store_down)
 
     @app.exception_handler(Exception)
     async def _internal(request: Request, exc: Exception) -> JSONResponse:

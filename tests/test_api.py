@@ -8,12 +8,14 @@ import csv
 import io
 import json
 import socket
+import subprocess
 import time
 import uuid
-from typing import Any
+from typing import Any, Callable, Iterator
 
 import httpx
 import pytest
+import redis
 
 from conftest import COARSE, KEYS, Api
 from solver.request import SimulationRequest
@@ -480,3 +482,43 @@ def test_unreachable_store_is_a_503_problem(tmp_path, start_api) -> None:
     r = api.alice.post("/v1/simulations", json=COARSE)
     assert_problem(r, 503, "store-unavailable")
     assert r.headers["retry-after"] == "5"
+
+
+@pytest.fixture
+def private_redis(tmp_path) -> Iterator[Callable[..., str]]:
+    """Start a redis-server of the test's own (options as arguments); its URL."""
+    from conftest import free_port
+
+    servers: list[subprocess.Popen] = []
+
+    def start(*options: str) -> str:
+        port = free_port()
+        servers.append(subprocess.Popen(["redis-server", "--port", str(port), "--save", "", "--appendonly", "no",
+                                         "--dir", str(tmp_path), *options], stdout=subprocess.DEVNULL))
+        client = redis.Redis(port=port)
+        for _ in range(200):
+            try:
+                client.ping()
+                break
+            except redis.ConnectionError:
+                time.sleep(0.05)
+        client.close()
+        return f"redis://127.0.0.1:{port}/0"
+
+    yield start
+    for server in servers:
+        server.terminate()
+        server.wait(timeout=10)
+
+
+@pytest.mark.parametrize("options", [("--maxmemory", "100kb", "--maxmemory-policy", "noeviction"),
+                                     ("--replicaof", "127.0.0.1", "1")], ids=["full", "read-only-replica"])
+def test_a_store_refusing_writes_is_a_503_problem(options, tmp_path, start_api, private_redis) -> None:
+    """A full Redis (OOM under docker-compose's noeviction) and a replica left read-only by a
+    failover refuse writes: the store is unavailable (503, Retry-After), not the service broken."""
+    from conftest import make_settings
+
+    api = start_api(make_settings("redis", tmp_path, redis_url=private_redis(*options)))
+    for r in (api.alice.post("/v1/simulations", json=COARSE), api.alice.post("/v1/batches", json={"requests": [COARSE]})):
+        assert_problem(r, 503, "store-unavailable")
+        assert r.headers["retry-after"] == "5"
