@@ -16,7 +16,7 @@ import solver.parameters as P
 from solver import MODEL_VERSION
 from solver.request import SimulationRequest
 from worker.service import IdempotencyConflict, JobService
-from worker.store import JobRecord, Store
+from worker.store import BatchRecord, IdempotencyClaim, JobRecord, ReusedJobGone, Store
 
 REQ = {"grip_force_n": 30.0, "mesh": {"resolution": "coarse"}, "analyses": ["grip"],
        "materials": {"parameter_set": "wu2017"}}
@@ -125,3 +125,60 @@ def test_a_key_whose_job_was_deleted_still_refuses_another_body(service: JobServ
     with pytest.raises(IdempotencyConflict):
         service.submit("t1", request(grip_force_n=40.0), "dedup-1")
     assert store.list_jobs("t1", None, None, 10) == []
+
+
+def test_a_replay_of_a_deduplicated_submission_says_so_again(service: JobService, store: Store) -> None:
+    first = service.submit("t1", request(), "create-1").job
+    finish(store, first.id)
+    answers = [service.submit("t1", request(), "dedup-1") for _ in range(2)]
+    assert [(a.deduplicated, a.replayed) for a in answers] == [(True, False), (True, True)]
+    assert not service.submit("t1", request(), "create-1").deduplicated
+
+
+# ---- a twin deleted while it is being reused -------------------------------------------------
+
+def _deleting_the_twin_once_found(store: Store, monkeypatch: pytest.MonkeyPatch, twin: str) -> None:
+    """Let the first lookup find ``twin`` and then delete it, as a concurrent DELETE would."""
+    find = store.find_dedup
+
+    def find_then_delete(tenant: str, key: str) -> str | None:
+        found = find(tenant, key)
+        if found == twin:
+            store.delete(twin)
+        return found
+
+    monkeypatch.setattr(store, "find_dedup", find_then_delete)
+
+
+def test_a_batch_whose_twin_is_deleted_meanwhile_queues_the_request(service: JobService, store: Store,
+                                                                    monkeypatch: pytest.MonkeyPatch) -> None:
+    twin = service.submit("t1", request()).job
+    finish(store, twin.id)
+    _deleting_the_twin_once_found(store, monkeypatch, twin.id)
+    sub = service.submit_batch("t1", [request(), request(grip_force_n=45.0)], "sweep-1")
+    jobs = [store.get_owned("t1", i) for i in sub.batch.job_ids]
+    assert twin.id not in sub.batch.job_ids and [j.status for j in jobs] == ["queued", "queued"]
+    assert service.submit_batch("t1", [request(), request(grip_force_n=45.0)], "sweep-1").batch.id == sub.batch.id
+
+
+def test_a_key_whose_twin_is_deleted_meanwhile_queues_the_request(service: JobService, store: Store,
+                                                                  monkeypatch: pytest.MonkeyPatch) -> None:
+    twin = service.submit("t1", request()).job
+    finish(store, twin.id)
+    _deleting_the_twin_once_found(store, monkeypatch, twin.id)
+    sub = service.submit("t1", request(), "retry-safe")
+    assert sub.created and sub.job.status == "queued"
+    assert service.submit("t1", request(), "retry-safe").job.id == sub.job.id
+
+
+def test_an_insert_reusing_a_deleted_job_writes_nothing(store: Store) -> None:
+    kept = JobRecord(id="kept", tenant="t1", request=REQ, model_version=MODEL_VERSION, dedup_key="k",
+                     created_at=1.0, updated_at=1.0, enqueued_at=1.0)
+    store.insert([kept])
+    new = kept.model_copy(update={"id": "new"})
+    claim = IdempotencyClaim(tenant="t1", scope="batch", key="b", target="B", body_hash="h", created_at=time.time())
+    with pytest.raises(ReusedJobGone):
+        store.insert([new], BatchRecord(id="B", tenant="t1", job_ids=["new", "kept", "gone"], created_at=1.0), claim,
+                     reused=["kept", "gone"])
+    assert store.get("new") is None and store.get_batch("B") is None
+    assert store.insert([new], None, claim, reused=["kept"]) is None  # the key was not taken

@@ -17,13 +17,14 @@ from typing import Any, Callable, Literal
 
 from solver import MODEL_VERSION, parameters
 from solver.request import SimulationRequest
-from worker.store import TERMINAL, BatchRecord, IdempotencyClaim, JobRecord, Store, dedup_key
+from worker.store import TERMINAL, BatchRecord, IdempotencyClaim, JobRecord, ReusedJobGone, Store, dedup_key
 
 log = logging.getLogger("havsim.service")
 
 DeleteOutcome = Literal["cancelled", "cancelling", "deleted", "unchanged"]
 SUBMIT_TRIES = 3
-"""How often ``submit`` starts over after dropping a claim whose job was deleted."""
+"""How often a submission starts over after dropping a claim whose job was deleted, or after the
+stored twin it was to reuse was deleted before its insert."""
 
 
 class IdempotencyConflict(Exception):
@@ -95,23 +96,28 @@ class JobService:
         """A new queued job; the same job on a retry with the same key; a stored result if an
         identical request (same model version and parameters) already succeeded.
 
-        A key whose job was deleted is dropped and the request submitted as new."""
-        for _ in range(SUBMIT_TRIES):
-            sub = self._submit(tenant, request, idempotency_key)
+        A key whose job was deleted is dropped and the request submitted as new, and so is one
+        whose stored twin is deleted before the key can point to it; the last try reuses nothing."""
+        for attempt in range(SUBMIT_TRIES):
+            try:
+                sub = self._submit(tenant, request, idempotency_key, reuse=attempt < SUBMIT_TRIES - 1)
+            except ReusedJobGone:
+                continue
             if sub is not None:
                 return sub
         raise IdempotencyConflict("the job this Idempotency-Key created no longer exists")
 
-    def _submit(self, tenant: str, request: SimulationRequest, idempotency_key: str | None) -> Submission | None:
+    def _submit(self, tenant: str, request: SimulationRequest, idempotency_key: str | None,
+                reuse: bool) -> Submission | None:
         """One try of ``submit``; None if the key's claim pointed to a deleted job (now dropped)."""
         now = time.time()
         job = self._new_job(tenant, request, now, idempotency_key)
         body_hash = _hash(job.request)
-        done_id = self.store.find_dedup(tenant, job.dedup_key)
+        done_id = self.store.find_dedup(tenant, job.dedup_key) if reuse else None
         done = None if done_id is None else self.store.get_owned(tenant, done_id)
         if done is not None:
             claim = self._claim(tenant, "simulation", idempotency_key, done.id, body_hash, now)
-            held = self.store.insert([], None, claim) if claim is not None else None
+            held = self.store.insert([], None, claim, reused=[done.id]) if claim is not None else None
             if held is None:
                 return Submission(done, created=False, deduplicated=True)
             return self._replay(tenant, held, body_hash)
@@ -129,26 +135,38 @@ class JobService:
         if job is None:
             self.store.drop_claim(held)
             return None
-        return Submission(job, created=False, replayed=True)
+        return Submission(job, created=False, replayed=True, deduplicated=job.idempotency_key != held.key)
 
     def submit_batch(self, tenant: str, requests: list[SimulationRequest],
                      idempotency_key: str | None = None) -> BatchSubmission:
         """Many jobs and a batch record, written together; requests already computed reuse
-        their stored results."""
+        their stored results (looked for again if one of them is deleted before the write; the
+        last try reuses nothing)."""
+        for _ in range(SUBMIT_TRIES - 1):
+            try:
+                return self._submit_batch(tenant, requests, idempotency_key, reuse=True)
+            except ReusedJobGone:
+                continue
+        return self._submit_batch(tenant, requests, idempotency_key, reuse=False)
+
+    def _submit_batch(self, tenant: str, requests: list[SimulationRequest], idempotency_key: str | None,
+                      reuse: bool) -> BatchSubmission:
         now = time.time()
         batch_id = str(uuid.uuid4())
         jobs = [self._new_job(tenant, r, now, batch_id=batch_id) for r in requests]
         body_hash = _hash([j.request for j in jobs])
-        ids, new = [], []
+        ids, new, reused = [], [], []
         for job in jobs:
-            done_id = self.store.find_dedup(tenant, job.dedup_key)
+            done_id = self.store.find_dedup(tenant, job.dedup_key) if reuse else None
             if done_id is not None:
                 ids.append(done_id)
+                reused.append(done_id)
             else:
                 ids.append(job.id)
                 new.append(job)
         batch = BatchRecord(id=batch_id, tenant=tenant, job_ids=ids, created_at=now)
-        held = self.store.insert(new, batch, self._claim(tenant, "batch", idempotency_key, batch_id, body_hash, now))
+        held = self.store.insert(new, batch, self._claim(tenant, "batch", idempotency_key, batch_id, body_hash, now),
+                                 reused)
         if held is not None:
             existing = self.store.get_batch(self._check_replay(held, body_hash))
             if existing is None or existing.tenant != tenant:

@@ -25,7 +25,7 @@ import hashlib
 import json
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import Any, Callable, Literal
+from typing import Any, Callable, Literal, Sequence
 
 from pydantic import BaseModel, ConfigDict
 
@@ -117,6 +117,11 @@ def _canonical(doc: Any) -> str:
     return json.dumps(doc, sort_keys=True, separators=(",", ":"), allow_nan=False)
 
 
+class ReusedJobGone(Exception):
+    """A stored job an insert was to point to (a deduplicated twin) was deleted before the insert;
+    nothing was written, and the caller looks for twins again."""
+
+
 class Store(ABC):
     """Jobs, results, artifacts, batches, idempotency keys and worker heartbeats."""
 
@@ -127,10 +132,12 @@ class Store(ABC):
 
     @abstractmethod
     def insert(self, jobs: list[JobRecord], batch: BatchRecord | None = None,
-               claim: IdempotencyClaim | None = None) -> IdempotencyClaim | None:
+               claim: IdempotencyClaim | None = None, reused: Sequence[str] = ()) -> IdempotencyClaim | None:
         """Write new jobs (assigning ``seq``), a batch and an idempotency claim, all or nothing.
 
         If ``claim``'s key is already held (and not expired), write nothing and return the holder.
+        ``reused`` are the ids of stored jobs the batch or claim points to (deduplicated twins):
+        if one of them has been deleted meanwhile, write nothing and raise ``ReusedJobGone``.
         """
 
     @abstractmethod

@@ -18,30 +18,38 @@ and a newest-first pager that has passed a ``seq`` never misses a job committed 
 
 from __future__ import annotations
 
+from typing import Sequence
+
 import redis
 
 from worker.store import (IDEMPOTENCY_TTL_S, WORKER_FORGET_S, BatchRecord, Change, Completion, IdempotencyClaim,
-                          JobRecord, Store, TERMINAL)
+                          JobRecord, ReusedJobGone, Store, TERMINAL)
 
 _LIST_CHUNK = 200
 
 _INSERT = """
--- KEYS: seq counter, claim, batch, queued index, running index; then per job its record and tenant index.
--- ARGV: claim JSON or '', claim TTL (s), batch JSON or ''; then per job its id, record JSON without
--- seq, the index it goes in ('queued', 'running' or '') and its score there.
--- Returns the claim already held for the key, or the last seq allocated (0 for no jobs).
+-- KEYS: seq counter, claim, batch, queued index, running index; then the records of the m reused
+-- jobs; then per new job its record and tenant index.
+-- ARGV: claim JSON or '', claim TTL (s), batch JSON or '', m; then per new job its id, record JSON
+-- without seq, the index it goes in ('queued', 'running' or '') and its score there.
+-- Returns the claim already held for the key, -1 if a reused job is gone (nothing written), or the
+-- last seq allocated (0 for no jobs).
 if ARGV[1] ~= '' then
     local held = redis.call('GET', KEYS[2])
     if held then return held end
 end
-local n = (#KEYS - 5) / 2
+local m = tonumber(ARGV[4])
+for j = 1, m do
+    if redis.call('EXISTS', KEYS[5 + j]) == 0 then return -1 end
+end
+local n = (#KEYS - 5 - m) / 2
 local last = 0
 if n > 0 then last = redis.call('INCRBY', KEYS[1], n) end
 for i = 1, n do
     local seq = last - n + i
-    local id, body, index, score = ARGV[4 * i], ARGV[4 * i + 1], ARGV[4 * i + 2], ARGV[4 * i + 3]
-    redis.call('SET', KEYS[4 + 2 * i], '{"seq":' .. string.format('%d', seq) .. ',' .. string.sub(body, 2))
-    redis.call('ZADD', KEYS[5 + 2 * i], seq, id)
+    local id, body, index, score = ARGV[4 * i + 1], ARGV[4 * i + 2], ARGV[4 * i + 3], ARGV[4 * i + 4]
+    redis.call('SET', KEYS[4 + m + 2 * i], '{"seq":' .. string.format('%d', seq) .. ',' .. string.sub(body, 2))
+    redis.call('ZADD', KEYS[5 + m + 2 * i], seq, id)
     if index == 'queued' then redis.call('ZADD', KEYS[4], score, id) end
     if index == 'running' then redis.call('ZADD', KEYS[5], score, id) end
 end
@@ -77,20 +85,24 @@ class RedisStore(Store):
             pipe.zrem(self._k("queued"), job.id)
 
     def insert(self, jobs: list[JobRecord], batch: BatchRecord | None = None,
-               claim: IdempotencyClaim | None = None) -> IdempotencyClaim | None:
+               claim: IdempotencyClaim | None = None, reused: Sequence[str] = ()) -> IdempotencyClaim | None:
         """One ``_INSERT`` script: the record is written with ``seq`` spliced in by the script,
         which is the only place that knows it (keys unused by this call are given as ``seq``)."""
         seq = self._k("seq")
         keys = [seq, seq if claim is None else self._k("idem", claim.tenant, claim.scope, claim.key),
                 seq if batch is None else self._k("batch", batch.id), self._k("queued"), self._k("running")]
+        wanted = sorted(set(reused))
+        keys += [self._k("job", job_id) for job_id in wanted]
         args: list[str | float] = ["" if claim is None else claim.model_dump_json(), int(IDEMPOTENCY_TTL_S),
-                                   "" if batch is None else batch.model_dump_json()]
+                                   "" if batch is None else batch.model_dump_json(), len(wanted)]
         for job in jobs:
             keys += [self._k("job", job.id), self._k("tenant", job.tenant)]
             args += [job.id, job.model_dump_json(exclude={"seq"}), *_index(job)]
         reply = self._insert(keys=keys, args=args)
         if isinstance(reply, bytes):
             return IdempotencyClaim.model_validate_json(reply)
+        if reply == -1:
+            raise ReusedJobGone
         for i, job in enumerate(jobs):
             job.seq = int(reply) - len(jobs) + 1 + i
         return None

@@ -14,10 +14,10 @@ import sqlite3
 import threading
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Iterator
+from typing import Iterator, Sequence
 
 from worker.store import (IDEMPOTENCY_TTL_S, WORKER_FORGET_S, BatchRecord, Change, Completion, IdempotencyClaim,
-                          JobRecord, Store, TERMINAL)
+                          JobRecord, ReusedJobGone, Store, TERMINAL)
 
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS jobs (
@@ -79,7 +79,7 @@ class SqliteStore(Store):
         self._db().execute("SELECT 1").fetchone()
 
     def insert(self, jobs: list[JobRecord], batch: BatchRecord | None = None,
-               claim: IdempotencyClaim | None = None) -> IdempotencyClaim | None:
+               claim: IdempotencyClaim | None = None, reused: Sequence[str] = ()) -> IdempotencyClaim | None:
         with self._tx() as db:
             if claim is not None:
                 row = db.execute("SELECT doc FROM idempotency WHERE tenant=? AND scope=? AND key=? "
@@ -87,6 +87,11 @@ class SqliteStore(Store):
                                                          claim.created_at - IDEMPOTENCY_TTL_S)).fetchone()
                 if row is not None:
                     return IdempotencyClaim.model_validate_json(row[0])
+            wanted = sorted(set(reused))
+            if wanted and db.execute(f"SELECT COUNT(*) FROM jobs WHERE id IN ({','.join('?' * len(wanted))})",
+                                     wanted).fetchone()[0] != len(wanted):
+                raise ReusedJobGone
+            if claim is not None:
                 db.execute("INSERT OR REPLACE INTO idempotency VALUES (?, ?, ?, ?, ?)",
                            (claim.tenant, claim.scope, claim.key, claim.model_dump_json(), claim.created_at))
             for job in jobs:
