@@ -126,11 +126,21 @@ def field_errors(errors: Sequence[Any]) -> list[FieldError]:
     for e in errors:
         loc = [x if isinstance(x, int) else str(x) for x in e.get("loc", ())]
         path = loc[1:] if loc and loc[0] in ("body", "query", "header", "path") else loc
+        if e.get("type") == "json_invalid":  # loc is ("body", character offset): the body is at fault
+            path = []
         ctx = {k: v for k, v in (e.get("ctx") or {}).items() if _jsonable(v)}
         out.append(FieldError(field=".".join(str(p) for p in path) or (str(loc[0]) if loc else "body"),
                               loc=loc, message=str(e.get("msg", "")), error_type=str(e.get("type", "")),
                               bound=ctx or None))
     return out
+
+
+def unreadable_body(cause: Exception) -> FieldError:
+    """The body FastAPI could not read as JSON though it parses (a number of more than 4300 digits,
+    bytes that are not UTF-8, nesting deeper than the recursion limit): FastAPI answers 400; it is
+    the same client error as malformed JSON, a 422 on the body."""
+    return FieldError(field="body", loc=["body"], message=f"the body cannot be read as JSON: {type(cause).__name__}",
+                      error_type="json_invalid")
 
 
 def validation_response(errors: list[FieldError], instance: str | None, status: int = 422,
@@ -177,6 +187,8 @@ def install(app: FastAPI) -> None:
 
     @app.exception_handler(StarletteHTTPException)
     async def _http(request: Request, exc: StarletteHTTPException) -> JSONResponse:
+        if exc.status_code == 400 and isinstance(exc.__cause__, (ValueError, RecursionError)):
+            return validation_response([unreadable_body(exc.__cause__)], request.url.path)
         slug = _STATUS_SLUGS.get(exc.status_code, "internal-error" if exc.status_code >= 500 else "http-error")
         return problem_response(exc.status_code, slug, str(exc.detail), request.url.path,
                                 dict(exc.headers or {}))

@@ -181,9 +181,16 @@ def test_a_body_that_is_not_json_is_415(api: Api) -> None:
     assert typed.status_code == 202 and job_ids(api.alice) == [typed.json()["id"]]
 
 
-def test_malformed_json_is_422(api: Api) -> None:
-    problem = assert_problem(post_raw(api.alice, '{"grip_force_n": 30,'), 422, "validation-error")
-    assert problem["errors"][0]["error_type"] == "json_invalid"
+@pytest.mark.parametrize("body", [b'{"grip_force_n": 30,', b'{"grip_force_n": ' + b"1" * 5000 + b"}",
+                                  b'{"grip_force_n": 30, "mesh": {"resolution": "co\xffarse"}}',
+                                  b"[" * 100_000 + b"]" * 100_000],
+                         ids=["malformed", "5000-digit-number", "not-utf-8", "deep-nesting"])
+@pytest.mark.parametrize("path", ["/v1/simulations", "/v1/batches"])
+def test_a_body_that_is_not_readable_json_is_422_on_the_body(api: Api, path: str, body: bytes) -> None:
+    """Malformed JSON, and JSON that Python's reader refuses otherwise (FastAPI's 400), name the body."""
+    r = api.alice.post(path, content=body, headers={"Content-Type": "application/json"})
+    problem = assert_problem(r, 422, "validation-error")
+    assert [(e["field"], e["error_type"]) for e in problem["errors"]] == [("body", "json_invalid")]
 
 
 def test_body_over_the_size_limit_is_413(api: Api) -> None:
