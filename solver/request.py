@@ -30,7 +30,10 @@ MAX_FREQUENCIES = 2000
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+    """Unknown fields, NaN and infinity refused, and no type coercion: ``true`` or ``"30"`` for a
+    number is an error (lax mode ran them as 1 N and 30 N); an integer is a number."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, strict=True)
 
 
 class Handle(_Strict):

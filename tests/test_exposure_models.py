@@ -138,3 +138,16 @@ def test_task_names_unique() -> None:
                                                           "y_m_s2": [1], "z_m_s2": [1]}}
     [(loc, msg)] = _errors({"tasks": [task, task]})
     assert loc == "tasks" and "unique" in msg
+
+
+@pytest.mark.parametrize("change, loc", [
+    ({"duration_h": "2"}, "tasks.0.duration_h"),
+    ({"duration_h": True}, "tasks.0.duration_h"),
+    ({"time_history": _history(sampling_rate_hz="10000")}, "tasks.0.time_history.sampling_rate_hz"),
+])
+def test_a_number_given_as_another_type_is_refused(change: dict, loc: str) -> None:
+    """No coercion: a string or a boolean for a number is an error naming the field (JSON and
+    Python input alike); an integer is a number."""
+    payload = {"tasks": [{"name": "grinding", "duration_h": 2, "time_history": _history(), **change}]}
+    assert loc in [l for l, _ in _errors(payload)] and loc in [l for l, _ in _errors(json.dumps(payload))]
+    assert ExposureRequest.model_validate(_request(time_history=_history(), duration_h=2)).tasks[0].duration_h == 2.0

@@ -73,7 +73,10 @@ Samples = Annotated[list[FiniteFloat], Field(min_length=2, max_length=MAX_SAMPLE
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+    """Input models: unknown fields, NaN and infinity refused, and no type coercion (``true`` or
+    ``"30"`` for a number is an error, not 1 or 30)."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, strict=True)
 
 
 def _same_length(values: Any, info: ValidationInfo, reference: str) -> Any:
