@@ -37,8 +37,22 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/Job'
+          headers:
+            Location:
+              description: The job's URL
+              schema:
+                type: string
+            Idempotent-Replayed:
+              description: '''true'' when this answers a retry with the same Idempotency-Key'
+              schema:
+                type: string
         '401':
           description: No or an unknown API key
+          headers:
+            WWW-Authenticate:
+              description: 'The scheme to authenticate with: Bearer'
+              schema:
+                type: string
           content:
             application/problem+json:
               schema:
@@ -57,12 +71,26 @@ paths:
                 $ref: '#/components/schemas/Problem'
         '503':
           description: The job store did not answer
+          headers:
+            Retry-After:
+              description: Seconds to wait before sending again
+              schema:
+                type: string
           content:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
         '200':
           description: Idempotent replay, or an identical request's stored result
+          headers:
+            Location:
+              description: The job's URL
+              schema:
+                type: string
+            Idempotent-Replayed:
+              description: '''true'' when this answers a retry with the same Idempotency-Key'
+              schema:
+                type: string
           content:
             application/json:
               schema:
@@ -135,6 +163,11 @@ paths:
                 $ref: '#/components/schemas/JobPage'
         '401':
           description: No or an unknown API key
+          headers:
+            WWW-Authenticate:
+              description: 'The scheme to authenticate with: Bearer'
+              schema:
+                type: string
           content:
             application/problem+json:
               schema:
@@ -153,6 +186,11 @@ paths:
                 $ref: '#/components/schemas/Problem'
         '503':
           description: The job store did not answer
+          headers:
+            Retry-After:
+              description: Seconds to wait before sending again
+              schema:
+                type: string
           content:
             application/problem+json:
               schema:
@@ -179,6 +217,11 @@ paths:
                 $ref: '#/components/schemas/Job'
         '401':
           description: No or an unknown API key
+          headers:
+            WWW-Authenticate:
+              description: 'The scheme to authenticate with: Bearer'
+              schema:
+                type: string
           content:
             application/problem+json:
               schema:
@@ -197,6 +240,11 @@ paths:
                 $ref: '#/components/schemas/Problem'
         '503':
           description: The job store did not answer
+          headers:
+            Retry-After:
+              description: Seconds to wait before sending again
+              schema:
+                type: string
           content:
             application/problem+json:
               schema:
@@ -218,6 +266,11 @@ paths:
           description: Successful Response
         '401':
           description: No or an unknown API key
+          headers:
+            WWW-Authenticate:
+              description: 'The scheme to authenticate with: Bearer'
+              schema:
+                type: string
           content:
             application/problem+json:
               schema:
@@ -236,6 +289,11 @@ paths:
                 $ref: '#/components/schemas/Problem'
         '503':
           description: The job store did not answer
+          headers:
+            Retry-After:
+              description: Seconds to wait before sending again
+              schema:
+                type: string
           content:
             application/problem+json:
               schema:
@@ -274,6 +332,11 @@ paths:
                 $ref: '#/components/schemas/SimulationResult'
         '401':
           description: No or an unknown API key
+          headers:
+            WWW-Authenticate:
+              description: 'The scheme to authenticate with: Bearer'
+              schema:
+                type: string
           content:
             application/problem+json:
               schema:
@@ -292,6 +355,11 @@ paths:
                 $ref: '#/components/schemas/Problem'
         '503':
           description: The job store did not answer
+          headers:
+            Retry-After:
+              description: Seconds to wait before sending again
+              schema:
+                type: string
           content:
             application/problem+json:
               schema:
@@ -324,6 +392,11 @@ paths:
                 $ref: '#/components/schemas/PressureMap'
         '401':
           description: No or an unknown API key
+          headers:
+            WWW-Authenticate:
+              description: 'The scheme to authenticate with: Bearer'
+              schema:
+                type: string
           content:
             application/problem+json:
               schema:
@@ -342,6 +415,11 @@ paths:
                 $ref: '#/components/schemas/Problem'
         '503':
           description: The job store did not answer
+          headers:
+            Retry-After:
+              description: Seconds to wait before sending again
+              schema:
+                type: string
           content:
             application/problem+json:
               schema:
@@ -374,6 +452,11 @@ paths:
             text/csv: {}
         '401':
           description: No or an unknown API key
+          headers:
+            WWW-Authenticate:
+              description: 'The scheme to authenticate with: Bearer'
+              schema:
+                type: string
           content:
             application/problem+json:
               schema:
@@ -392,6 +475,11 @@ paths:
                 $ref: '#/components/schemas/Problem'
         '503':
           description: The job store did not answer
+          headers:
+            Retry-After:
+              description: Seconds to wait before sending again
+              schema:
+                type: string
           content:
             application/problem+json:
               schema:
@@ -430,6 +518,11 @@ paths:
             application/octet-stream: {}
         '401':
           description: No or an unknown API key
+          headers:
+            WWW-Authenticate:
+              description: 'The scheme to authenticate with: Bearer'
+              schema:
+                type: string
           content:
             application/problem+json:
               schema:
@@ -448,6 +541,11 @@ paths:
                 $ref: '#/components/schemas/Problem'
         '503':
           description: The job store did not answer
+          headers:
+            Retry-After:
+              description: Seconds to wait before sending again
+              schema:
+                type: string
           content:
             application/problem+json:
               schema:
@@ -490,8 +588,22 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/Batch'
+          headers:
+            Location:
+              description: The batch's URL
+              schema:
+                type: string
+            Idempotent-Replayed:
+              description: '''true'' when this answers a retry with the same Idempotency-Key'
+              schema:
+                type: string
         '401':
           description: No or an unknown API key
+          headers:
+            WWW-Authenticate:
+              description: 'The scheme to authenticate with: Bearer'
+              schema:
+                type: string
           content:
             application/problem+json:
               schema:
@@ -510,12 +622,26 @@ paths:
                 $ref: '#/components/schemas/Problem'
         '503':
           description: The job store did not answer
+          headers:
+            Retry-After:
+              description: Seconds to wait before sending again
+              schema:
+                type: string
           content:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
         '200':
           description: Idempotent replay
+          headers:
+            Location:
+              description: The batch's URL
+              schema:
+                type: string
+            Idempotent-Replayed:
+              description: '''true'' when this answers a retry with the same Idempotency-Key'
+              schema:
+                type: string
           content:
             application/json:
               schema:
@@ -560,6 +686,11 @@ paths:
                 $ref: '#/components/schemas/Batch'
         '401':
           description: No or an unknown API key
+          headers:
+            WWW-Authenticate:
+              description: 'The scheme to authenticate with: Bearer'
+              schema:
+                type: string
           content:
             application/problem+json:
               schema:
@@ -578,6 +709,11 @@ paths:
                 $ref: '#/components/schemas/Problem'
         '503':
           description: The job store did not answer
+          headers:
+            Retry-After:
+              description: Seconds to wait before sending again
+              schema:
+                type: string
           content:
             application/problem+json:
               schema:
@@ -595,6 +731,11 @@ paths:
                 $ref: '#/components/schemas/Presets'
         '401':
           description: No or an unknown API key
+          headers:
+            WWW-Authenticate:
+              description: 'The scheme to authenticate with: Bearer'
+              schema:
+                type: string
           content:
             application/problem+json:
               schema:
@@ -613,6 +754,11 @@ paths:
                 $ref: '#/components/schemas/Problem'
         '503':
           description: The job store did not answer
+          headers:
+            Retry-After:
+              description: Seconds to wait before sending again
+              schema:
+                type: string
           content:
             application/problem+json:
               schema:
@@ -740,6 +886,11 @@ paths:
             text/csv: {}
         '401':
           description: No or an unknown API key
+          headers:
+            WWW-Authenticate:
+              description: 'The scheme to authenticate with: Bearer'
+              schema:
+                type: string
           content:
             application/problem+json:
               schema:
@@ -758,6 +909,11 @@ paths:
                 $ref: '#/components/schemas/Problem'
         '503':
           description: The job store did not answer
+          headers:
+            Retry-After:
+              description: Seconds to wait before sending again
+              schema:
+                type: string
           content:
             application/problem+json:
               schema:

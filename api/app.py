@@ -48,16 +48,29 @@ IdempotencyKey = Annotated[str | None, Header(alias="Idempotency-Key", min_lengt
                                               description="Retries with the same key return the same job")]
 
 
-def _problem(description: str) -> dict[str, Any]:
+def _headers(**described: str) -> dict[str, Any]:
+    """Response headers for the spec: ``Retry_After="..."`` declares ``Retry-After``."""
+    return {name.replace("_", "-"): {"description": text, "schema": {"type": "string"}}
+            for name, text in described.items()}
+
+
+def _problem(description: str, headers: dict[str, Any] | None = None) -> dict[str, Any]:
     """An error response in the spec: a Problem (RFC 9457) served as application/problem+json."""
-    return {"description": description,
+    return {"description": description, **({"headers": headers} if headers else {}),
             "content": {problems.PROBLEM_JSON: {"schema": {"$ref": "#/components/schemas/Problem"}}}}
 
 
 _ERRORS: dict[int | str, dict[str, Any]] = {
-    401: _problem("No or an unknown API key"), 404: _problem("No such job or batch of the caller's"),
+    401: _problem("No or an unknown API key", _headers(WWW_Authenticate="The scheme to authenticate with: Bearer")),
+    404: _problem("No such job or batch of the caller's"),
     422: _problem("The request does not validate; `errors` names each field"),
-    503: _problem("The job store did not answer")}
+    503: _problem("The job store did not answer", _headers(Retry_After="Seconds to wait before sending again"))}
+
+
+def _submitted(what: str) -> dict[str, Any]:
+    """Headers of a submission's answer (202, and 200 for a replay or a stored twin)."""
+    return _headers(Location=f"The {what}'s URL",
+                    Idempotent_Replayed="'true' when this answers a retry with the same Idempotency-Key")
 
 
 def tenant_of(api_key: str) -> str:
@@ -337,7 +350,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         return block
 
     @v1.post("/simulations", status_code=202, response_model=Job, summary="Submit a simulation",
-             responses={200: {"model": Job, "description": "Idempotent replay, or an identical request's stored result"},
+             responses={202: {"headers": _submitted("job")},
+                        200: {"model": Job, "description": "Idempotent replay, or an identical request's stored result",
+                              "headers": _submitted("job")},
                         409: _problem("The Idempotency-Key was used with another request"),
                         413: _problem("The body is larger than the service accepts"),
                         415: _problem("The body is not JSON")}, dependencies=[Depends(json_body)])
@@ -417,7 +432,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                         headers={"Content-Disposition": f'attachment; filename="{job_id}.vtu"'})
 
     @v1.post("/batches", status_code=202, response_model=Batch, summary="Submit many simulations at once",
-             responses={200: {"model": Batch, "description": "Idempotent replay"},
+             responses={202: {"headers": _submitted("batch")},
+                        200: {"model": Batch, "description": "Idempotent replay", "headers": _submitted("batch")},
                         409: _problem("The Idempotency-Key was used with another request"),
                         413: _problem("The body is larger than the service accepts"),
                         415: _problem("The body is not JSON")}, dependencies=[Depends(json_body)])

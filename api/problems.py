@@ -104,9 +104,11 @@ def problem_response(status: int, slug: str, detail: str | None, instance: str |
 
 
 def job_problem(error: dict[str, Any]) -> dict[str, Any]:
-    """A job's stored error ({type, stage, message, ...}) as an RFC 9457 problem object."""
+    """A job's stored error ({type, stage, message, ...}) as an RFC 9457 problem object; the
+    error of the last attempt that ``attempts-exhausted`` carries (``last_error``) likewise."""
     slug = str(error.get("type", "solver-error"))
-    extra = {k: v for k, v in error.items() if k not in ("type", "message")}
+    extra = {k: job_problem(v) if k == "last_error" and isinstance(v, dict) else v
+             for k, v in error.items() if k not in ("type", "message")}
     return {"type": problem_type(slug), "title": TITLES.get(slug, slug), "detail": error.get("message"), **extra}
 
 

@@ -11,11 +11,13 @@ import socket
 import subprocess
 import time
 import uuid
+from pathlib import Path
 from typing import Any, Callable, Iterator
 
 import httpx
 import pytest
 import redis
+import yaml
 
 from conftest import COARSE, KEYS, Api
 from solver.request import SimulationRequest
@@ -167,6 +169,21 @@ def test_non_finite_numbers_are_422_never_stored(api: Api, raw: str, field: str)
     problem = assert_problem(post_raw(api.alice, raw), 422, "validation-error")
     assert [e["error_type"] for e in problem["errors"] if e["field"] == field] == ["finite_number"]
     assert job_ids(api.alice) == []
+
+
+@pytest.mark.parametrize("raw,field", [
+    ('{"grip_force_n": true}', "grip_force_n"),
+    ('{"grip_force_n": "30"}', "grip_force_n"),
+    ('{"grip_force_n": 30, "handle": {"diameter_mm": "45"}}', "handle.diameter_mm"),
+    ('{"grip_force_n": 30, "materials": {"overrides": {"skin_e_mpa": true}}}', "materials.overrides.skin_e_mpa"),
+    ('{"grip_force_n": 30, "harmonic": {"frequencies_hz": [10, "20"]}}', "harmonic.frequencies_hz.1"),
+])
+def test_a_number_given_as_another_type_is_422_not_coerced(api: Api, raw: str, field: str) -> None:
+    """Lax validation ran ``true`` as 1 N and ``"30"`` as 30 N; an integer is still a number."""
+    problem = assert_problem(post_raw(api.alice, raw), 422, "validation-error")
+    assert field in [e["field"] for e in problem["errors"]]
+    assert job_ids(api.alice) == []
+    assert post_raw(api.alice, '{"grip_force_n": 30, "handle": {"diameter_mm": 45}}').status_code == 202
 
 
 def test_a_body_that_is_not_json_is_415(api: Api) -> None:
@@ -351,6 +368,15 @@ def test_listing_is_newest_first_with_cursor_and_status_filter(api: Api) -> None
     assert fields[3]["bound"] == {"ge": 1} and fields[4]["bound"] == {"le": 100}
 
 
+def test_the_last_attempts_error_of_an_exhausted_job_is_a_problem_too(api: Api) -> None:
+    job_id = api.alice.post("/v1/simulations", json=COARSE).json()["id"]
+    assert api.store.acquire(job_id, "w", time.time() - 100.0, 1.0) is not None  # a lease long run out
+    api.store.requeue_expired(job_id, time.time(), max_attempts=1)               # what the reaper does
+    error = api.alice.get(f"/v1/simulations/{job_id}").json()["error"]
+    assert error["type"] == "urn:havsim:problem:attempts-exhausted"
+    assert error["last_error"]["type"] == "urn:havsim:problem:worker-lost" and error["last_error"]["title"]
+
+
 # ---- cancel and delete ---------------------------------------------------------------------------
 
 def test_a_stored_request_that_no_longer_validates_stays_readable_and_deletable(api: Api) -> None:
@@ -529,3 +555,18 @@ def test_a_store_refusing_writes_is_a_503_problem(options, tmp_path, start_api, 
     for r in (api.alice.post("/v1/simulations", json=COARSE), api.alice.post("/v1/batches", json={"requests": [COARSE]})):
         assert_problem(r, 503, "store-unavailable")
         assert r.headers["retry-after"] == "5"
+
+
+def test_the_headers_clients_act_on_are_the_ones_the_spec_declares(api: Api) -> None:
+    """Location and Idempotent-Replayed on submissions, WWW-Authenticate on 401: served, and
+    declared in openapi.yaml for the status they come with."""
+    spec = yaml.safe_load((Path(__file__).resolve().parents[1] / "openapi.yaml").read_text())["paths"]
+    for path, body in (("/v1/simulations", COARSE), ("/v1/batches", {"requests": [COARSE]})):
+        for r in (api.alice.post(path, json=body, headers={"Idempotency-Key": path}),
+                  api.alice.post(path, json=body, headers={"Idempotency-Key": path})):
+            declared = spec[path]["post"]["responses"][str(r.status_code)]["headers"]
+            served = {"Location"} | ({"Idempotent-Replayed"} if r.headers.get("idempotent-replayed") else set())
+            assert served <= set(declared) and all(h.lower() in r.headers for h in served), (path, r.status_code)
+    r = api.anonymous.get("/v1/simulations")
+    assert r.status_code == 401 and "WWW-Authenticate" in spec["/v1/simulations"]["get"]["responses"]["401"]["headers"]
+    assert r.headers["www-authenticate"] == "Bearer"
