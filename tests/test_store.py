@@ -9,7 +9,9 @@ import uuid
 
 import pytest
 
+from conftest import REDIS_URL
 from worker.store import BatchRecord, IdempotencyClaim, JobRecord, Store, dedup_key
+from worker.store_redis import RedisStore
 
 REQ = {"grip_force_n": 30.0, "mesh": {"resolution": "coarse"}, "analyses": ["grip"]}
 
@@ -341,3 +343,34 @@ def test_jobs_become_visible_in_seq_order(store: Store) -> None:
             t.join()
     assert gaps == [], f"seqs missing between (newer, older) on page {pages}: {gaps}"
     assert pages > 20
+
+
+def _statuses(store: Store) -> dict[str, list[str]]:
+    return {s: [j.id for j in store.list_jobs("t1", s, None, 100)] for s in ("queued", "running", "succeeded")}
+
+
+def test_listing_by_status_follows_every_transition(store: Store) -> None:
+    a, b, c = new_job(), new_job(), new_job()
+    store.insert([a, b, c])
+    store.acquire(b.id, "w", time.time(), 30.0)
+    store.acquire(c.id, "w", time.time(), 30.0)
+    store.complete(c.id, "w", time.time(), "{}", {})
+    assert _statuses(store) == {"queued": [a.id], "running": [b.id], "succeeded": [c.id]}
+    store.delete(c.id)
+    assert _statuses(store)["succeeded"] == []
+
+
+def test_a_redis_store_from_before_the_status_index_gets_it_built(store: Store) -> None:
+    """A store written by an earlier version has no ``status:`` keys: the first store object to
+    open it builds them; an entry in the wrong index (a transition racing the build) is not served."""
+    if not isinstance(store, RedisStore):
+        pytest.skip("the index is the Redis back end's")
+    a, b = new_job(), new_job()
+    store.insert([a, b])
+    store.acquire(b.id, "w", time.time(), 30.0)
+    store.r.delete(store._k("schema"), *store.r.keys(store._k("status", "*")))
+    reopened = RedisStore(REDIS_URL, store.prefix)
+    assert _statuses(reopened) == {"queued": [a.id], "running": [b.id], "succeeded": []}
+    assert reopened.r.zrange(reopened._status_key("t1", "queued"), 0, -1) == [a.id.encode()]
+    reopened.r.zadd(reopened._status_key("t1", "succeeded"), {a.id: a.seq})
+    assert _statuses(reopened)["succeeded"] == []

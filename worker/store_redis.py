@@ -5,6 +5,7 @@ Keys, all under ``{prefix}:``::
     job:{id}            JSON job record                 result:{id}        JSON result document
     artifact:{id}:{n}   bytes (model.vtu)               batch:{id}         JSON batch record
     tenant:{t}          zset job id -> seq (listing)    seq                counter for seq
+    status:{t}:{s}      zset job id -> seq, the tenant's jobs in status s (listing by status)
     running             zset job id -> lease expiry     queued             zset job id -> enqueued_at
     dedup:{t}:{key}     id of the succeeded job         idem:{t}:{scope}:{key}  JSON claim, 24 h TTL
     workers             zset worker id -> last beat
@@ -14,6 +15,14 @@ in one MULTI/EXEC; a concurrent write aborts the EXEC and the transition is re-r
 (redis-py's ``Redis.transaction``). An insert is one Lua script (``_INSERT``): the claim check,
 the ``seq`` allocation and every write run as one step, so jobs become visible in ``seq`` order
 and a newest-first pager that has passed a ``seq`` never misses a job committed after it.
+
+A store written before the ``status:`` index existed gets it built once, when a store object
+first lists by status and finds ``schema`` below ``SCHEMA_VERSION`` (``_build_status_index``);
+until then (a Redis that refuses the writes, say) listing by status reads the tenant's records
+as before. Listing by status still checks each record's status, so an entry left stale by a transition racing the
+build is never served. Workers of an earlier version do not keep the index: a job they finish
+after it was built is missing from listings by status (not from the plain listing), so a
+deployment stops them before starting this version's.
 """
 
 from __future__ import annotations
@@ -27,9 +36,12 @@ from worker.store import (IDEMPOTENCY_TTL_S, WORKER_FORGET_S, BatchRecord, Chang
 
 _LIST_CHUNK = 200
 
+SCHEMA_VERSION = 2
+"""1: no ``status:`` index; 2: the index."""
+
 _INSERT = """
 -- KEYS: seq counter, claim, batch, queued index, running index; then the records of the m reused
--- jobs; then per new job its record and tenant index.
+-- jobs; then per new job its record, tenant index and tenant-status index.
 -- ARGV: claim JSON or '', claim TTL (s), batch JSON or '', m; then per new job its id, record JSON
 -- without seq, the index it goes in ('queued', 'running' or '') and its score there.
 -- Returns the claim already held for the key, -1 if a reused job is gone (nothing written), or the
@@ -42,14 +54,15 @@ local m = tonumber(ARGV[4])
 for j = 1, m do
     if redis.call('EXISTS', KEYS[5 + j]) == 0 then return -1 end
 end
-local n = (#KEYS - 5 - m) / 2
+local n = (#KEYS - 5 - m) / 3
 local last = 0
 if n > 0 then last = redis.call('INCRBY', KEYS[1], n) end
 for i = 1, n do
     local seq = last - n + i
     local id, body, index, score = ARGV[4 * i + 1], ARGV[4 * i + 2], ARGV[4 * i + 3], ARGV[4 * i + 4]
-    redis.call('SET', KEYS[4 + m + 2 * i], '{"seq":' .. string.format('%d', seq) .. ',' .. string.sub(body, 2))
-    redis.call('ZADD', KEYS[5 + m + 2 * i], seq, id)
+    redis.call('SET', KEYS[3 + m + 3 * i], '{"seq":' .. string.format('%d', seq) .. ',' .. string.sub(body, 2))
+    redis.call('ZADD', KEYS[4 + m + 3 * i], seq, id)
+    redis.call('ZADD', KEYS[5 + m + 3 * i], seq, id)
     if index == 'queued' then redis.call('ZADD', KEYS[4], score, id) end
     if index == 'running' then redis.call('ZADD', KEYS[5], score, id) end
 end
@@ -65,6 +78,37 @@ class RedisStore(Store):
                                       health_check_interval=30)
         self.prefix = prefix
         self._insert = self.r.register_script(_INSERT)
+        self._status_indexed = False
+
+    def _build_status_index(self) -> None:
+        """Put every stored job in its ``status:`` index (a store written before it existed)."""
+        for tenant_key in self.r.scan_iter(match=self._k("tenant", "*"), count=1000):
+            tenant = tenant_key.decode()[len(self._k("tenant", "")):]
+            ids = [i.decode() for i in self.r.zrange(tenant_key, 0, -1)]
+            for start in range(0, len(ids), _LIST_CHUNK):
+                pipe = self.r.pipeline(transaction=False)
+                for raw in self.r.mget([self._k("job", i) for i in ids[start:start + _LIST_CHUNK]]):
+                    if raw is not None:
+                        job = JobRecord.model_validate_json(raw)
+                        pipe.zadd(self._status_key(tenant, job.status), {job.id: job.seq})
+                pipe.execute()
+        self.r.set(self._k("schema"), SCHEMA_VERSION)
+
+    def _status_key(self, tenant: str, status: str) -> str:
+        return self._k("status", tenant, status)
+
+    def _status_index_or_tenant(self, tenant: str, status: str) -> str:
+        """The index to list ``status`` jobs from: the status index (built first if this store
+        predates it), or the tenant's whole listing while the index cannot be built (a full or
+        read-only Redis refuses the build's writes)."""
+        if not self._status_indexed:
+            try:
+                if int(self.r.get(self._k("schema")) or 1) < SCHEMA_VERSION:
+                    self._build_status_index()
+            except (redis.exceptions.ReadOnlyError, redis.exceptions.OutOfMemoryError):
+                return self._k("tenant", tenant)
+            self._status_indexed = True
+        return self._status_key(tenant, status)
 
     def _k(self, *parts: str) -> str:
         return ":".join((self.prefix, *parts))
@@ -72,9 +116,13 @@ class RedisStore(Store):
     def ping(self) -> None:
         self.r.ping()
 
-    def _write(self, pipe: redis.client.Pipeline, job: JobRecord) -> None:
-        """Queue the record and its index entries on a MULTI pipeline."""
+    def _write(self, pipe: redis.client.Pipeline, job: JobRecord, old_status: str) -> None:
+        """Queue the record and its index entries on a MULTI pipeline (``old_status``: the
+        stored record's)."""
         pipe.set(self._k("job", job.id), job.model_dump_json())
+        if job.status != old_status:
+            pipe.zrem(self._status_key(job.tenant, old_status), job.id)
+            pipe.zadd(self._status_key(job.tenant, job.status), {job.id: job.seq})
         if job.status == "running":
             pipe.zadd(self._k("running"), {job.id: job.lease_expires_at or 0.0})
         else:
@@ -96,7 +144,7 @@ class RedisStore(Store):
         args: list[str | float] = ["" if claim is None else claim.model_dump_json(), int(IDEMPOTENCY_TTL_S),
                                    "" if batch is None else batch.model_dump_json(), len(wanted)]
         for job in jobs:
-            keys += [self._k("job", job.id), self._k("tenant", job.tenant)]
+            keys += [self._k("job", job.id), self._k("tenant", job.tenant), self._status_key(job.tenant, job.status)]
             args += [job.id, job.model_dump_json(exclude={"seq"}), *_index(job)]
         reply = self._insert(keys=keys, args=args)
         if isinstance(reply, bytes):
@@ -130,12 +178,13 @@ class RedisStore(Store):
 
         def attempt(pipe: redis.client.Pipeline) -> JobRecord | None:
             raw = pipe.get(key)
-            new = None if raw is None else change(JobRecord.model_validate_json(raw))
-            if new is None:
+            old = None if raw is None else JobRecord.model_validate_json(raw)
+            new = None if old is None else change(old)
+            if old is None or new is None:
                 pipe.unwatch()
                 return None
             pipe.multi()
-            self._write(pipe, new)
+            self._write(pipe, new, old.status)
             if completion is not None:
                 pipe.set(self._k("result", job_id), completion.document)
                 for name, data in completion.artifacts.items():
@@ -149,8 +198,9 @@ class RedisStore(Store):
                   limit: int) -> list[JobRecord]:
         found: list[JobRecord] = []
         upper = "+inf" if before_seq is None else f"({before_seq}"
+        index = self._k("tenant", tenant) if status is None else self._status_index_or_tenant(tenant, status)
         while len(found) < limit:
-            pairs = self.r.zrevrangebyscore(self._k("tenant", tenant), upper, "-inf",
+            pairs = self.r.zrevrangebyscore(index, upper, "-inf",
                                             start=0, num=_LIST_CHUNK, withscores=True)
             if not pairs:
                 break
@@ -194,6 +244,7 @@ class RedisStore(Store):
             pipe.multi()
             pipe.delete(key, self._k("result", job_id), *[self._k("artifact", job_id, n) for n in job.artifacts], *drop)
             pipe.zrem(self._k("tenant", job.tenant), job_id)
+            pipe.zrem(self._status_key(job.tenant, job.status), job_id)
             pipe.zrem(self._k("running"), job_id)
             pipe.zrem(self._k("queued"), job_id)
             return True

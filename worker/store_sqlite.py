@@ -31,6 +31,7 @@ CREATE TABLE IF NOT EXISTS jobs (
     doc TEXT NOT NULL
 );
 CREATE INDEX IF NOT EXISTS jobs_tenant ON jobs (tenant, seq);
+CREATE INDEX IF NOT EXISTS jobs_tenant_status ON jobs (tenant, status, seq);
 CREATE INDEX IF NOT EXISTS jobs_status ON jobs (status, lease_expires_at);
 CREATE TABLE IF NOT EXISTS results (job_id TEXT PRIMARY KEY, document TEXT NOT NULL);
 CREATE TABLE IF NOT EXISTS artifacts (job_id TEXT NOT NULL, name TEXT NOT NULL, data BLOB NOT NULL,
