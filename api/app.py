@@ -494,6 +494,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             z_column: Annotated[str | None, _csv_only("header of the z column, if unrecognised")] = None,
             time_column: Annotated[str | None, _csv_only("header of the time column, if unrecognised")] = None,
     ) -> Response:
+        as_csv = _wants_csv(request)  # a 406 before the body is read and assessed
         body = await request.body()
         media = _media_type(request, default="application/json")
         given = dict(request.query_params)
@@ -520,7 +521,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         else:
             raise ProblemError(415, "unsupported-media-type", f"Content-Type {media!r}: send application/json "
                                                               "(an ExposureRequest) or text/csv (a time history)")
-        if _wants_csv(request):
+        if as_csv:
             return Response(band_table_csv(result), media_type="text/csv",
                             headers={"Content-Disposition": 'attachment; filename="exposure-bands.csv"'})
         return Response(result.model_dump_json(), media_type="application/json")
@@ -538,6 +539,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     @app.get("/healthz", response_model=Health, summary="The API process is up")
     def healthz() -> Health:
         return Health(status="ok")
+
+    app.add_api_route("/healthz", healthz, methods=["HEAD"], include_in_schema=False)  # load balancers' probes
 
     @app.get("/readyz", response_model=Readiness, summary="Store and broker reachable, a worker alive",
              responses={503: _problem("Store or broker unreachable, or no live worker")})

@@ -87,6 +87,7 @@ def test_requests_without_a_valid_key_are_401(api: Api) -> None:
     assert_problem(api.anonymous.get("/v1/simulations", headers={"Authorization": "Bearer nope"}), 401, "unauthorized")
     assert_problem(api.anonymous.get("/v1/presets", headers={"Authorization": "Basic a2V5"}), 401, "unauthorized")
     assert api.anonymous.get("/healthz").json() == {"status": "ok"}
+    assert api.anonymous.head("/healthz").status_code == 200  # a load balancer's HEAD probe
     assert api.store.list_jobs("", None, None, 10) == []
 
 

@@ -146,6 +146,13 @@ def test_media_type_and_auth(api: Api) -> None:
     assert_problem(anonymous, 401, "unauthorized")
 
 
+def test_an_unacceptable_accept_is_406_before_the_body_is_assessed(api: Api) -> None:
+    """Neither JSON nor CSV acceptable: 406 at once, whatever the body (here one that would be a
+    422), instead of after the assessment."""
+    r = api.alice.post("/v1/exposure", json={"tasks": []}, headers={"Accept": "image/png"})
+    assert_problem(r, 406, "not-acceptable")
+
+
 def test_openapi_documents_both_bodies(api: Api) -> None:
     spec = api.alice.get("/openapi.json").json()
     operation = spec["paths"]["/v1/exposure"]["post"]
