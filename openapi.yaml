@@ -1646,16 +1646,22 @@ components:
         x_m_s2:
           items:
             type: number
+            maximum: 10000.0
+            minimum: -10000.0
           type: array
           title: X M S2
         y_m_s2:
           items:
             type: number
+            maximum: 10000.0
+            minimum: -10000.0
           type: array
           title: Y M S2
         z_m_s2:
           items:
             type: number
+            maximum: 10000.0
+            minimum: -10000.0
           type: array
           title: Z M S2
         sensor_euler_deg:

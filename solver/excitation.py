@@ -72,37 +72,18 @@ def rss_transmissibility(transfer: ArrayLike,
     return np.sqrt(power / a2.sum())
 
 
-def interpolate_transfer(transfer: ArrayLike, frequencies_hz: ArrayLike,
-                         targets_hz: ArrayLike) -> NDArray[np.complex128]:
-    """Transfer at ``targets_hz`` (m,), linear in real and imaginary parts between the swept
-    frequencies (nf,), increasing, as (m, n_out, 3, 3). InvalidModelError outside the band."""
-    H = np.asarray(transfer)
-    f = np.asarray(frequencies_hz, dtype=np.float64)
-    t = np.asarray(targets_hz, dtype=np.float64)
-    if f.size != H.shape[0] or np.any(np.diff(f) <= 0):
-        raise InvalidModelError("swept frequencies must be increasing and match the transfer", stage=STAGE)
-    slack = 1e-9 * max(abs(f[-1]), 1.0)
-    if np.any(t < f[0] - slack) or np.any(t > f[-1] + slack):
-        raise InvalidModelError(f"measured frequencies {t.min():g}-{t.max():g} Hz fall outside the swept "
-                                f"band {f[0]:g}-{f[-1]:g} Hz; sweep a band that covers the spectrum",
-                                stage=STAGE)
-    if f.size == 1:
-        return np.repeat(H, t.size, axis=0)
-    i = np.clip(np.searchsorted(f, t, side="right") - 1, 0, f.size - 2)
-    s = np.clip((t - f[i]) / (f[i + 1] - f[i]), 0.0, 1.0)[:, None, None, None]
-    return (1.0 - s) * H[i] + s * H[i + 1]
-
-
-def measured_response(transfer: ArrayLike, frequencies_hz: ArrayLike, spectrum: MeasuredSpectrum
+def measured_response(transfer: ArrayLike, spectrum: MeasuredSpectrum
                       ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """Body-point acceleration spectra for a measured handle spectrum (MODEL.md 4.2, Eq. (4)).
+
+    ``transfer`` (nfm, n_out, 3, 3) is solved at the spectrum's own frequencies: interpolated
+    from a sweep it would miss every resonance between two swept frequencies.
 
     The spectrum's x, y, z values are the sensor-axis acceleration amplitudes at each measured
     frequency, read as one in-phase (real) vector per frequency: a_model = R a_sensor with R of
     Eq. (4) from ``spectrum.sensor_euler_deg``. A component's sign then carries a phase of 0
     or 180 degrees; the paper gives no cross-axis phase, and in-phase is what rotating
-    magnitudes as a vector means. With H interpolated onto the measured frequencies
-    (``interpolate_transfer``), the response on axis r is |sum_e H_re a_e| and the rss is the
+    magnitudes as a vector means. The response on axis r is |sum_e H_re a_e| and the rss is the
     magnitude of the response vector, sqrt(sum_r |sum_e H_re a_e|^2) (the axes are coherent here).
 
     Returns excitation_model (nfm, 3) m/s^2, response (nfm, n_out, 3) m/s^2, rss (nfm, n_out).
@@ -111,7 +92,10 @@ def measured_response(transfer: ArrayLike, frequencies_hz: ArrayLike, spectrum: 
     R = euler_rotation(angles.alpha, angles.beta, angles.gamma)
     a_sensor = np.column_stack([spectrum.x_m_s2, spectrum.y_m_s2, spectrum.z_m_s2])
     a_model = a_sensor @ R.T
-    H = interpolate_transfer(transfer, frequencies_hz, spectrum.frequencies_hz)
+    H = np.asarray(transfer)
+    if H.shape[0] != a_model.shape[0]:
+        raise InvalidModelError(f"transfer at {H.shape[0]} frequencies for a spectrum of {a_model.shape[0]}",
+                                stage=STAGE)
     vector = np.abs(np.einsum("fnre,fe->fnr", H, a_model))
     return a_model, vector, np.sqrt(np.sum(vector ** 2, axis=2))
 

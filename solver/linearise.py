@@ -174,9 +174,11 @@ def harmonic_result(system: HandArmSystem, state: GripState, spec: Harmonic,
     lin = linearise(system, state)
     selector, nodes = output_selector(system, spec.output_points)
     freqs = np.asarray(spec.frequency_grid_hz(), dtype=float)
-    sweep = frequency_response(lin.K, lin.C, lin.M, lin.F, selector, freqs, method=spec.method,
+    measured_hz = np.asarray([] if spec.measured_spectrum is None else spec.measured_spectrum.frequencies_hz)
+    solved_hz = np.union1d(freqs, measured_hz)  # a measured line between two swept ones is solved, not interpolated
+    sweep = frequency_response(lin.K, lin.C, lin.M, lin.F, selector, solved_hz, method=spec.method,
                                progress=progress)
-    H = sweep.transfer
+    H = sweep.transfer[np.searchsorted(solved_hz, freqs)]
     amplitudes = np.full(3, spec.acceleration_m_s2)
     mag = excitation.transmissibility(H)
     rss = excitation.rss_transmissibility(H, amplitudes)
@@ -192,7 +194,7 @@ def harmonic_result(system: HandArmSystem, state: GripState, spec: Harmonic,
     measured = None
     if spec.measured_spectrum is not None:
         ms = spec.measured_spectrum
-        exc, resp, resp_rss = excitation.measured_response(H, freqs, ms)
+        exc, resp, resp_rss = excitation.measured_response(sweep.transfer[np.searchsorted(solved_hz, measured_hz)], ms)
         measured = MeasuredResponse(
             frequencies_hz=list(ms.frequencies_hz),
             excitation_m_s2={a: exc[:, i].tolist() for i, a in enumerate("xyz")},

@@ -97,13 +97,20 @@ class EulerAnglesDeg(_Strict):
     gamma: float = Field(0.0, ge=-180.0, le=180.0)
 
 
+MAX_SPECTRUM_M_S2 = 1.0e4
+"""Largest measured amplitude accepted (about 1000 g, beyond any handle's steady vibration)."""
+
+SpectrumAmplitude = Annotated[float, Field(ge=-MAX_SPECTRUM_M_S2, le=MAX_SPECTRUM_M_S2, allow_inf_nan=False)]
+"""One axis's amplitude at one frequency, m/s^2; the sign is a phase of 0 or 180 degrees."""
+
+
 class MeasuredSpectrum(_Strict):
     """Handle acceleration spectrum as measured by a tri-axial sensor, in sensor axes."""
 
     frequencies_hz: list[FiniteFloat] = Field(min_length=1, max_length=MAX_FREQUENCIES)
-    x_m_s2: list[FiniteFloat]
-    y_m_s2: list[FiniteFloat]
-    z_m_s2: list[FiniteFloat]
+    x_m_s2: list[SpectrumAmplitude]
+    y_m_s2: list[SpectrumAmplitude]
+    z_m_s2: list[SpectrumAmplitude]
     sensor_euler_deg: EulerAnglesDeg = Field(default_factory=EulerAnglesDeg)
 
     @model_validator(mode="after")
@@ -146,8 +153,8 @@ class Harmonic(_Strict):
     @classmethod
     def _spectrum_in_the_sweep(cls, spectrum: MeasuredSpectrum | None,
                                info: ValidationInfo) -> MeasuredSpectrum | None:
-        """The response to a measured spectrum is interpolated between swept frequencies, so the
-        sweep must cover the spectrum's band (``solver.excitation.interpolate_transfer``)."""
+        """The sweep must cover the spectrum's band: the measured frequencies are solved with the
+        swept ones, and the reduced model's error is checked over the swept band."""
         if spectrum is None or "frequencies_hz" not in info.data:
             return spectrum
         grid = _frequency_grid_hz(info.data["frequencies_hz"])

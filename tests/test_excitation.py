@@ -7,7 +7,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from solver.errors import InvalidModelError
-from solver.excitation import (TABLE3_EULER_DEG, euler_rotation, interpolate_transfer, measured_response,
+from solver.excitation import (TABLE3_EULER_DEG, euler_rotation, measured_response,
                                phase_deg, rss_transmissibility, transmissibility)
 from solver.request import EulerAnglesDeg, MeasuredSpectrum
 
@@ -66,18 +66,6 @@ def test_rss_closed_forms():
         rss_transmissibility(H, [0.0, 0.0, 0.0])
 
 
-def test_interpolation_is_exact_for_a_transfer_linear_in_frequency():
-    f = np.linspace(1.0, 500.0, 500)
-    H = _diagonal_transfer((1 + 2j) + np.outer(f, [0.01 - 0.02j, 0.3j, -0.1]))
-    targets = np.array([1.0, 2.5, 87.3, 499.99, 500.0])
-    expected = _diagonal_transfer((1 + 2j) + np.outer(targets, [0.01 - 0.02j, 0.3j, -0.1]))
-    assert np.allclose(interpolate_transfer(H, f, targets), expected, rtol=1e-12, atol=1e-12)
-    with pytest.raises(InvalidModelError):
-        interpolate_transfer(H, f, [0.5, 10.0])
-    with pytest.raises(InvalidModelError):
-        interpolate_transfer(H, f, [10.0, 600.0])
-
-
 def _sdof_transfer(f: np.ndarray, fn: np.ndarray, zeta: float) -> np.ndarray:
     """Base-excited damped oscillators per axis: (1 + 2 i zeta r) / (1 - r^2 + 2 i zeta r), r = f / fn."""
     r = f[:, None] / fn
@@ -88,25 +76,30 @@ def test_measured_spectrum_end_to_end_with_steering_wheel_angles():
     """Sensor-axis spectrum, Table 3's steering-wheel angles: the model-frame excitation is
     R a (rotation by scipy, independently), the response |H_ee a_e| on a diagonal closed-form H."""
     fn, zeta = np.array([25.0, 40.0, 90.0]), 0.2
-    swept = np.arange(1.0, 501.0, 0.25)
-    H = _diagonal_transfer(_sdof_transfer(swept, fn, zeta))
     a, b, g = TABLE3_EULER_DEG["steering_wheel"]
     fm = [10.0, 25.0, 87.0, 174.0, 261.5]
+    H = _diagonal_transfer(_sdof_transfer(np.array(fm), fn, zeta))
     ax, ay, az = [1.0, 0.5, 2.0, 0.3, 0.1], [0.2, 1.5, 3.0, 0.4, 0.05], [0.7, 0.1, 4.0, 1.1, 0.2]
     spectrum = MeasuredSpectrum(frequencies_hz=fm, x_m_s2=ax, y_m_s2=ay, z_m_s2=az,
                                 sensor_euler_deg=EulerAnglesDeg(alpha=a, beta=b, gamma=g))
-    excitation, response, rss = measured_response(H, swept, spectrum)
+    excitation, response, rss = measured_response(H, spectrum)
     a_model = Rotation.from_euler("XYZ", [a, b, g], degrees=True).apply(np.column_stack([ax, ay, az]))
     expected = np.abs(_sdof_transfer(np.array(fm), fn, zeta)) * np.abs(a_model)
     assert np.allclose(excitation, a_model, atol=1e-12)
     assert np.allclose(np.linalg.norm(excitation, axis=1), np.linalg.norm(np.column_stack([ax, ay, az]), axis=1))
-    assert np.allclose(response[:, 0], expected, rtol=2e-3)
-    assert np.allclose(rss[:, 0], np.linalg.norm(expected, axis=1), rtol=2e-3)
+    assert np.allclose(response[:, 0], expected, rtol=1e-12)
+    assert np.allclose(rss[:, 0], np.linalg.norm(expected, axis=1), rtol=1e-12)
     assert np.linalg.norm(excitation[2] - [ax[2], ay[2], az[2]]) > 1.0   # the rotation did mix the axes
 
 
-def test_measured_spectrum_outside_swept_band_is_rejected():
-    H = _diagonal_transfer(np.ones((10, 3)))
+def test_measured_response_needs_the_transfer_at_the_spectrums_frequencies():
     spectrum = MeasuredSpectrum(frequencies_hz=[5.0, 600.0], x_m_s2=[1, 1], y_m_s2=[1, 1], z_m_s2=[1, 1])
     with pytest.raises(InvalidModelError):
-        measured_response(H, np.linspace(1, 500, 10), spectrum)
+        measured_response(_diagonal_transfer(np.ones((10, 3))), spectrum)
+
+
+@pytest.mark.parametrize("value", [1.0e4 + 1.0, -2.0e4, 1.0e200])
+def test_measured_amplitudes_are_bounded(value: float):
+    """An amplitude the harmonic step cannot carry to a finite response is a request error."""
+    with pytest.raises(ValueError, match="z_m_s2.1"):
+        MeasuredSpectrum(frequencies_hz=[5.0, 6.0], x_m_s2=[1, 1], y_m_s2=[1, 1], z_m_s2=[1, value])

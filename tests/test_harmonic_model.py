@@ -168,3 +168,19 @@ def test_measured_spectrum_with_table3_angles_end_to_end(model):
     assert np.allclose(R @ R.T, np.eye(3))
     for p in m.points.values():
         assert all(v >= 0 for v in p["rss"])
+
+
+def test_measured_response_does_not_depend_on_how_finely_the_band_is_swept(model):
+    """The measured lines are solved, not interpolated between swept frequencies: a sweep of the
+    band's two ends gives what a 1 Hz sweep gives (interpolating between 1 and 500 Hz misread the
+    forearm's response by up to 94 times)."""
+    system, state, *_ = model
+    spectrum = {"frequencies_hz": [12.0, 24.5, 87.0, 174.0], "x_m_s2": [0.5, 2.0, 0.8, 0.3],
+                "y_m_s2": [0.3, 1.5, 0.6, 0.2], "z_m_s2": [0.4, 2.5, 1.0, 0.1]}
+    responses = []
+    for grid in ([1.0, 500.0], [float(f) for f in range(1, 501)]):
+        spec = Harmonic.model_validate({"frequencies_hz": grid, "output_points": ["forearm", "wrist"],
+                                        "measured_spectrum": spectrum})
+        measured = harmonic_result(system, state, spec).measured
+        responses.append(np.array([[measured.points[p][a] for a in ("x", "y", "z", "rss")] for p in ("forearm", "wrist")]))
+    np.testing.assert_allclose(responses[0], responses[1], rtol=0.01)
