@@ -93,8 +93,12 @@ def write_openapi(args: argparse.Namespace) -> int:
     text = openapi_yaml()
     if args.output == "-":
         sys.stdout.write(text)
-    else:
+        return 0
+    try:
         Path(args.output).write_text(text)
+    except OSError as exc:
+        print(f"error: cannot write {args.output}: {exc.strerror}", file=sys.stderr)
+        return 2
     return 0
 
 

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import yaml
 
+from api.cli import main
 from api.openapi import openapi_yaml
 
 SPEC = Path(__file__).resolve().parents[1] / "openapi.yaml"
@@ -32,3 +33,8 @@ def test_spec_documents_the_routes_and_problem_errors() -> None:
                     assert response["content"] == {"application/problem+json": problem}, (path, method, code)
     assert "Problem" in spec["components"]["schemas"]
     assert spec["components"]["securitySchemes"]["HTTPBearer"]["scheme"] == "bearer"
+
+
+def test_writing_the_spec_to_an_unwritable_path_is_a_message(tmp_path: Path, capsys) -> None:
+    assert main(["openapi", "--output", str(tmp_path / "no" / "such" / "openapi.yaml")]) == 2
+    assert capsys.readouterr().err.startswith("error: cannot write")
