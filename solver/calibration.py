@@ -22,7 +22,12 @@ per target, steering it away; it is never reported as a fit.
 The result is a fit report (data, start, result, residuals, evaluations, time; JSON and
 Markdown) and a named, versioned parameter set file that the solver loads by name.
 
-    havsim calibrate CONFIG.json [--out-dir solver/parameter_sets] [--report-dir docs/calibration]
+    havsim calibrate CONFIG.json [--out-dir solver/parameter_sets] [--report-dir docs/calibration] [--overwrite]
+
+Every forward request the fit can make is validated with the configuration, before the fit
+(``CalibrationConfig``), and the output folders are checked writable and free of the files the
+fit would write (``--overwrite`` replaces them), so a fit neither dies on its request nor is
+lost to its outputs. Exit status: 2 for a problem found before the fit, 3 for one after it.
 """
 
 from __future__ import annotations
@@ -30,14 +35,16 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import os
 import sys
+import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Literal, Protocol
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 from scipy.optimize import least_squares
 
 from solver import excitation, parameters, pipeline
@@ -53,8 +60,14 @@ DIFF_STEP = 0.02
 """Finite-difference step of the Jacobian, as a fraction of each variable's log range."""
 
 
+Resolution = Literal["coarse", "default", "fine"]
+"""The mesh resolutions ``solver.mesh.RESOLUTIONS`` knows (a test checks they agree)."""
+
+
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    """Unknown fields, NaN and infinity refused (an infinite bound made the first Jacobian step inf)."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
 
 class Variable(_Strict):
@@ -117,6 +130,11 @@ class ResonanceTarget(_Strict):
             raise ValueError(f"unknown output point(s) {unknown}")
         if not 0 < self.band_hz[0] < self.frequency_hz < self.band_hz[1] <= 500:
             raise ValueError("band_hz must bracket frequency_hz within (0, 500] Hz")
+        n = len(self.frequencies_hz())
+        if n > MAX_FREQUENCIES:
+            raise ValueError(f"band_hz {list(self.band_hz)} at frequency_step_hz {self.frequency_step_hz:g} is {n} "
+                             f"frequencies, over the {MAX_FREQUENCIES} a request may ask for: "
+                             "narrow the band or take a larger step")
         return self
 
     def frequencies_hz(self) -> list[float]:
@@ -184,13 +202,33 @@ def read_spectrum_csv(path: Path) -> tuple[list[float], list[float]]:
     return values[0], values[1]
 
 
+def _read_csv_into(target: dict, folder: Path, where: str) -> None:
+    """Replace a spectrum target's ``csv`` (a path relative to ``folder``) by its data, with the
+    path as its ``source`` unless one is given; ValueError starting with ``where`` otherwise."""
+    name = target.pop("csv")
+    if not isinstance(name, str) or not name:
+        raise ValueError(f"{where}: give the CSV file's path as a string, not {_json_kind(name)}")
+    try:
+        target["frequencies_hz"], target["transmissibility"] = read_spectrum_csv(folder / name)
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"{where}: {exc}") from None
+    target.setdefault("source", name)
+
+
+def _json_kind(value: object) -> str:
+    """What a JSON value is, for a message: 'an array [1, 2]', 'the number 5'."""
+    kinds = {list: "an array", dict: "an object", str: "the string", bool: "", int: "the number",
+             float: "the number", type(None): ""}
+    return f"{kinds.get(type(value), type(value).__name__)} {json.dumps(value)[:40]}".strip()
+
+
 class CalibrationConfig(_Strict):
     name: str = Field(pattern=r"^[a-z0-9_]+$")
     version: str = Field("1", min_length=1)
     description: str = ""
     base_set: str = "wang2022"
     base_overrides: dict[str, BaseOverride] = Field(default_factory=dict)
-    resolution: str = "coarse"
+    resolution: Resolution = "coarse"
     variables: dict[str, Variable] = Field(min_length=1)
     pressure_targets: list[PressureTarget] = Field(default_factory=list)
     resonance_targets: list[ResonanceTarget] = Field(default_factory=list)
@@ -201,21 +239,22 @@ class CalibrationConfig(_Strict):
     def from_file(cls, path: Path) -> "CalibrationConfig":
         """A configuration from its JSON file, each spectrum target's ``csv`` (a path relative
         to the file's folder) read into its data, with the path as its ``source`` unless one is
-        given. ValueError (pydantic's ValidationError included) naming what is wrong."""
+        given. ValueError (pydantic's ValidationError included) naming what is wrong, also for
+        a file that is not a JSON object or a ``csv`` that is not a path."""
         body = json.loads(Path(path).read_text())
-        for i, target in enumerate(body.get("spectrum_targets") or []):
+        if not isinstance(body, dict):
+            raise ValueError(f"the configuration must be a JSON object {{...}}, not {_json_kind(body)}")
+        targets = body.get("spectrum_targets")
+        for i, target in enumerate(targets if isinstance(targets, list) else []):
             if isinstance(target, dict) and "csv" in target:
-                name = target.pop("csv")
-                try:
-                    data = read_spectrum_csv(Path(path).parent / name)
-                except OSError as exc:
-                    raise ValueError(f"spectrum_targets.{i}.csv: {exc}") from None
-                target["frequencies_hz"], target["transmissibility"] = data
-                target.setdefault("source", name)
+                _read_csv_into(target, Path(path).parent, f"spectrum_targets.{i}.csv")
         return cls.model_validate(body)
 
     @model_validator(mode="after")
     def _check(self) -> "CalibrationConfig":
+        if self.base_set not in parameters.available_sets():
+            raise ValueError(f"base_set: unknown parameter set {self.base_set!r}; "
+                             f"available: {parameters.available_sets()}")
         try:
             known = self.base_values()
         except KeyError as exc:
@@ -233,7 +272,57 @@ class CalibrationConfig(_Strict):
             raise ValueError("a parameter appears in more than one variable")
         if not (self.pressure_targets or self.resonance_targets or self.spectrum_targets):
             raise ValueError("give pressure_targets, resonance_targets and/or spectrum_targets")
+        self._check_requests()
         return self
+
+    def _check_requests(self) -> None:
+        """Every forward request the fit can make validates, so that no evaluation dies on its
+        request: at each grip force with every variable at its start, then with each variable in
+        turn at its lower and upper bound (the others at their start). A parameter's limits are
+        an interval of its own and no parameter is in two variables, so these probes cover every
+        factor within the bounds. ValueError naming the configuration field otherwise."""
+        starts = {name: var.start for name, var in self.variables.items()}
+        probes: list[tuple[dict[str, float], str]] = [(starts, "start")]
+        for name, var in self.variables.items():
+            probes += [({**starts, name: var.bounds[0]}, "lower"), ({**starts, name: var.bounds[1]}, "upper")]
+        for force in self.grip_forces():
+            for factors, role in probes:
+                try:
+                    forward_request(self, force, self.overrides(factors))
+                except ValidationError as exc:
+                    raise ValueError(self._request_error(exc, force, factors, role)) from None
+
+    def _request_error(self, exc: ValidationError, force: float, factors: dict[str, float], role: str) -> str:
+        """A forward request's first error, named by the configuration field that caused it."""
+        err = exc.errors()[0]
+        loc, msg = tuple(str(p) for p in err["loc"]), err["msg"]
+        if loc[:2] == ("materials", "overrides") and len(loc) > 2:
+            p, value = loc[2], self.overrides(factors).get(loc[2], float("nan"))
+            owner = [n for n, v in self.variables.items() if p in v.parameters]
+            if not owner:
+                return f"base_overrides.{p}: {value:g} is refused by a forward request: {msg}"
+            name = owner[0]
+            field_ = f"variables.{name}.start" if role == "start" else f"variables.{name}.bounds ({role} bound)"
+            return f"{field_}: factor {factors[name]:g} gives {p} = {value:g}, which a forward request refuses: {msg}"
+        if loc[:1] == ("grip_force_n",):
+            return f"{self._fields_at(force, 'grip_force_n')}: {force:g} N is refused by a forward request: {msg}"
+        if loc[:1] == ("harmonic",):
+            return (f"{self._fields_at(force, harmonic=True)}: their harmonic step at {force:g} N is refused "
+                    f"by a forward request: {'.'.join(loc)}: {msg}")
+        return f"the forward request at {force:g} N is refused: {'.'.join(loc) or 'request'}: {msg}"
+
+    def _fields_at(self, force: float, attr: str = "", harmonic: bool = False) -> str:
+        """The targets (``kind.i`` or ``kind.i.attr``) at ``force``; only harmonic ones if asked."""
+        kinds = {"resonance_targets": self.resonance_targets, "spectrum_targets": self.spectrum_targets}
+        if not harmonic:
+            kinds = {"pressure_targets": self.pressure_targets, **kinds}
+        return ", ".join(f"{kind}.{i}" + (f".{attr}" if attr else "")
+                         for kind, ts in kinds.items() for i, t in enumerate(ts) if t.grip_force_n == force)
+
+    def grip_forces(self) -> list[float]:
+        """The distinct grip forces of the targets: one grip each per forward evaluation."""
+        targets = [*self.pressure_targets, *self.resonance_targets, *self.spectrum_targets]
+        return sorted({t.grip_force_n for t in targets})
 
     def base_values(self) -> dict[str, float]:
         """The base set's parameters with ``base_overrides`` applied (the factors' 1)."""
@@ -270,23 +359,26 @@ class FEForwardModel:
     config: CalibrationConfig
 
     def request(self, force: float, overrides: dict[str, float]) -> SimulationRequest:
-        resonance = [t for t in self.config.resonance_targets if t.grip_force_n == force]
-        spectra = [t for t in self.config.spectrum_targets if t.grip_force_n == force]
-        body = {"grip_force_n": force, "mesh": {"resolution": self.config.resolution},
-                "materials": {"parameter_set": self.config.base_set, "overrides": overrides},
-                "analyses": ["grip", "harmonic"] if resonance or spectra else ["grip"]}
-        if resonance or spectra:
-            points = sorted({p for t in resonance for p in t.points} | {t.point for t in spectra})
-            freqs = sorted({f for t in resonance for f in t.frequencies_hz()}
-                           | {f for t in spectra for f in t.grid_hz()})
-            body["harmonic"] = {"frequencies_hz": freqs, "output_points": points}
-        return SimulationRequest.model_validate(body)
+        return forward_request(self.config, force, overrides)
 
     def __call__(self, overrides: dict[str, float]) -> Predictions:
-        targets = [*self.config.pressure_targets, *self.config.resonance_targets, *self.config.spectrum_targets]
-        forces = sorted({t.grip_force_n for t in targets})
-        results = {f: pipeline.run(self.request(f, overrides)).result for f in forces}
+        results = {f: pipeline.run(self.request(f, overrides)).result for f in self.config.grip_forces()}
         return predictions_of(self.config, results)
+
+
+def forward_request(config: CalibrationConfig, force: float, overrides: dict[str, float]) -> SimulationRequest:
+    """The request of the FE forward model's grip at ``force`` (ValidationError if refused):
+    the harmonic step where a resonance or spectrum target at that force needs it."""
+    resonance = [t for t in config.resonance_targets if t.grip_force_n == force]
+    spectra = [t for t in config.spectrum_targets if t.grip_force_n == force]
+    body: dict = {"grip_force_n": force, "mesh": {"resolution": config.resolution},
+                  "materials": {"parameter_set": config.base_set, "overrides": overrides},
+                  "analyses": ["grip", "harmonic"] if resonance or spectra else ["grip"]}
+    if resonance or spectra:
+        points = sorted({p for t in resonance for p in t.points} | {t.point for t in spectra})
+        freqs = sorted({f for t in resonance for f in t.frequencies_hz()} | {f for t in spectra for f in t.grid_hz()})
+        body["harmonic"] = {"frequencies_hz": freqs, "output_points": points}
+    return SimulationRequest.model_validate(body)
 
 
 def predictions_of(config: CalibrationConfig, results: dict[float, SimulationResult]) -> Predictions:
@@ -304,6 +396,10 @@ def predictions_of(config: CalibrationConfig, results: dict[float, SimulationRes
         at = np.searchsorted(np.round(h.frequencies_hz, 6), t.grid_hz())
         spectra.append(np.asarray(getattr(h.points[t.point].transmissibility, t.axis))[at].tolist())
     return Predictions(pressures, resonances, spectra)
+
+
+class CalibrationFailed(RuntimeError):
+    """No forward evaluation of the fit succeeded: there is no result to report."""
 
 
 class _BudgetSpent(Exception):
@@ -325,11 +421,12 @@ class Calibration:
         return list(self.config.variables)
 
     def factors(self, x01: np.ndarray) -> dict[str, float]:
-        """[0, 1] per variable -> factor, log-uniform between the bounds."""
+        """[0, 1] per variable -> factor, log-uniform between the bounds (clipped to them, so
+        that rounding never steps past a bound the configuration's validation probed)."""
         out = {}
         for name, x in zip(self.names, np.asarray(x01, dtype=float)):
             lo, hi = self.config.variables[name].bounds
-            out[name] = float(lo * (hi / lo) ** np.clip(x, 0.0, 1.0))
+            out[name] = float(np.clip(lo * (hi / lo) ** np.clip(x, 0.0, 1.0), lo, hi))
         return out
 
     def start(self) -> np.ndarray:
@@ -375,12 +472,24 @@ class Calibration:
         except SolverError as exc:
             r = np.full(self.n_residuals(), FAILED_RESIDUAL)
             record.update(failed=f"{type(exc).__name__} at stage {exc.stage}: {exc.message}")
+        except ValidationError as exc:
+            r = np.full(self.n_residuals(), FAILED_RESIDUAL)
+            record.update(failed=self._refused(exc, factors))
         record["elapsed_s"] = round(time.perf_counter() - t0, 2)
         self.evaluations.append(record)
         status = record.get("failed") or f"rms relative error {record['rms_relative_error']:.4f}"
         self.log(f"calibrate: evaluation {len(self.evaluations)}: {status} at "
                  + ", ".join(f"{k}={v:.4g}" for k, v in factors.items()))
         return r
+
+    def _refused(self, exc: ValidationError, factors: dict[str, float]) -> str:
+        """A forward request refused (the configuration's validation should make this
+        unreachable): failed like a grip that does not converge, naming the parameter values."""
+        values = {p: v for p, v in self.config.overrides(factors).items()
+                  if any(p in var.parameters for var in self.config.variables.values())}
+        errors = "; ".join(f"{'.'.join(str(p) for p in e['loc'])}: {e['msg']}" for e in exc.errors())
+        return ("ValidationError: the forward request was refused at "
+                + ", ".join(f"{p} = {v:.6g}" for p, v in values.items()) + f": {errors}")
 
     def jacobian(self, x01: np.ndarray) -> np.ndarray:
         """Forward differences with an absolute step ``DIFF_STEP`` in [0, 1] coordinates, taken
@@ -413,7 +522,7 @@ class Calibration:
             status, message = 0, f"stopped after max_evaluations = {self.config.max_evaluations} forward evaluations"
         done = [e for e in self.evaluations if "failed" not in e]
         if not done:
-            raise RuntimeError("calibration: every forward evaluation failed; see the log")
+            raise CalibrationFailed("calibration: every forward evaluation failed; see the log")
         best = min(done, key=lambda e: e["rms_relative_error"])
         start = self.evaluations[0]
         return {"config": self.config.model_dump(mode="json"),
@@ -486,25 +595,88 @@ def report_markdown(report: dict) -> str:
     return "\n".join(lines)
 
 
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="havsim calibrate", description=" ".join(__doc__.split("\n\n")[0].split()))
+    ap.add_argument("config", help="calibration configuration JSON (see solver/calibration.py, docs/calibration.md)")
+    ap.add_argument("--out-dir", default=str(parameters.PARAMETER_SET_DIR),
+                    help="where the parameter set NAME.json goes (default: %(default)s, the shipped sets)")
+    ap.add_argument("--report-dir", default=str(REPORT_DIR),
+                    help="where NAME.fit.json and NAME.md go (default: %(default)s)")
+    ap.add_argument("--overwrite", action="store_true",
+                    help="replace a parameter set or report of the configuration's name that exists "
+                         "(refused otherwise: a shipped set of that name would be lost)")
+    return ap
+
+
+def _message(exc: Exception) -> str:
+    """An exception as a message: a pydantic error as one line per field."""
+    if not isinstance(exc, ValidationError):
+        return str(exc)
+    lines = ["  " + "".join(f"{'.'.join(str(p) for p in e['loc'])}: " if e["loc"] else "")
+             + e["msg"].removeprefix("Value error, ") for e in exc.errors()]
+    return "invalid configuration:\n" + "\n".join(lines)
+
+
+def check_outputs(paths: list[Path], overwrite: bool) -> None:
+    """Before the fit: no output replaces an existing file unless ``overwrite``, and every
+    output's folder exists (made if need be) and takes a file, so that a finished fit is not
+    lost to its outputs. OSError (FileExistsError for the first) naming the path otherwise."""
+    existing = [str(p) for p in paths if p.exists()]
+    if existing and not overwrite:
+        raise FileExistsError(f"{', '.join(existing)} {'exists' if len(existing) == 1 else 'exist'} already; give "
+                              "--overwrite to replace, or choose another name, --out-dir or --report-dir")
+    for folder in dict.fromkeys(p.parent for p in paths):
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+            tempfile.TemporaryFile(dir=folder).close()
+        except OSError as exc:
+            raise OSError(f"cannot write to {folder}: {exc.strerror or exc}") from None
+    unwritable = [str(p) for p in paths if p.exists() and (p.is_dir() or not os.access(p, os.W_OK))]
+    if unwritable:
+        raise OSError(f"cannot replace {', '.join(unwritable)}")
+
+
+def write_outputs(report: dict, pset: parameters.ParameterSet, out: Path, report_dir: Path) -> None:
+    """The report first (NAME.fit.json, then NAME.md), then the parameter set: a set is never
+    written without the report it came from. OSError naming the file otherwise."""
+    files = [(report_dir / f"{pset.name}.fit.json", json.dumps(report, indent=1) + "\n"),
+             (report_dir / f"{pset.name}.md", report_markdown(report)),
+             (out, pset.model_dump_json(indent=2) + "\n")]
+    for path, text in files:
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text(text)
+        except OSError as exc:
+            raise OSError(f"cannot write {path}: {exc.strerror or exc}") from None
+
+
 def main(argv: list[str]) -> int:
-    ap = argparse.ArgumentParser(prog="havsim calibrate", description=__doc__.splitlines()[0])
-    ap.add_argument("config", help="calibration configuration JSON (see solver/calibration.py)")
-    ap.add_argument("--out-dir", default=str(parameters.PARAMETER_SET_DIR), help="where the parameter set goes")
-    ap.add_argument("--report-dir", default=str(REPORT_DIR), help="where NAME.fit.json and NAME.md go")
-    args = ap.parse_args(argv)
+    """``havsim calibrate``: exit 0 with the set and report written, 2 for a problem found
+    before the fit (configuration, outputs), 3 for one after it (no evaluation succeeded, an
+    output could not be written)."""
+    args = _parser().parse_args(argv)
     try:
         config = CalibrationConfig.from_file(Path(args.config))
     except (OSError, ValueError) as exc:
-        print(f"havsim calibrate: {args.config}: {exc}", file=sys.stderr)
+        print(f"havsim calibrate: {args.config}: {_message(exc)}", file=sys.stderr)
         return 2
-    report = Calibration(config, FEForwardModel(config), lambda s: print(s, file=sys.stderr, flush=True)).run()
+    out, report_dir = Path(args.out_dir) / f"{config.name}.json", Path(args.report_dir)
+    try:
+        check_outputs([out, report_dir / f"{config.name}.fit.json", report_dir / f"{config.name}.md"],
+                      args.overwrite)
+    except OSError as exc:
+        print(f"havsim calibrate: {exc}", file=sys.stderr)
+        return 2
+    try:
+        report = Calibration(config, FEForwardModel(config), lambda s: print(s, file=sys.stderr, flush=True)).run()
+    except CalibrationFailed as exc:
+        print(f"havsim calibrate: {exc}", file=sys.stderr)
+        return 3
     pset = parameter_set_from_report(report)
-    out = Path(args.out_dir) / f"{pset.name}.json"
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(pset.model_dump_json(indent=2) + "\n")
-    report_dir = Path(args.report_dir)
-    report_dir.mkdir(parents=True, exist_ok=True)
-    (report_dir / f"{pset.name}.fit.json").write_text(json.dumps(report, indent=1) + "\n")
-    (report_dir / f"{pset.name}.md").write_text(report_markdown(report))
+    try:
+        write_outputs(report, pset, out, report_dir)
+    except OSError as exc:
+        print(f"havsim calibrate: {exc}", file=sys.stderr)
+        return 3
     print(f"parameter set {pset.name} v{pset.version} written to {out}; report in {report_dir}", file=sys.stderr)
     return 0

@@ -14,6 +14,7 @@ from solver import calibration, excitation, parameters
 from solver.calibration import (Calibration, CalibrationConfig, FEForwardModel, Predictions,
                                 parameter_set_from_report, report_markdown)
 from solver.errors import ConvergenceError, InvalidModelError
+from solver.request import SimulationRequest
 
 BASE = parameters.load_set("wang2022").parameters
 SHIPPED_CONFIGS = sorted((Path(__file__).resolve().parents[1] / "calibration").glob("*.json"))
@@ -348,3 +349,176 @@ def test_fit_starts_from_the_given_factor():
     assert "| 0.25 to 8 | 4 |" in report_markdown(report)
     with pytest.raises(ValidationError, match="start 9.0 must lie within the bounds"):
         config(variables={"x": {"parameters": ["skin_e_mpa"], "bounds": [0.5, 2], "start": 9.0, "rationale": "r"}})
+
+
+SKIN_NU = BASE.skin_nu
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"variables": {"v": {"parameters": ["skin_nu"], "bounds": [0.5, 2], "start": 2, "rationale": "r"}}},
+     rf"variables\.v\.start: factor 2 gives skin_nu = {2 * SKIN_NU:g}, which a forward request refuses"),
+    ({"variables": {"v": {"parameters": ["skin_nu"], "bounds": [0.5, 1.2], "rationale": "r"}}},
+     r"variables\.v\.bounds \(upper bound\): factor 1\.2 gives skin_nu"),
+    ({"pressure_targets": [{"grip_force_n": 250, "peak_pressure_kpa": {"index": 100}}]},
+     r"pressure_targets\.2\.grip_force_n: 250 N is refused by a forward request"),
+    ({"resolution": "bogus"}, "resolution"),
+    ({"resonance_targets": [{"grip_force_n": 30, "frequency_hz": 25, "band_hz": [3, 450],
+                             "frequency_step_hz": 0.2}]}, "2238 frequencies, over the 2000"),
+    ({"resonance_targets": [{"grip_force_n": 30, "frequency_hz": 25, "band_hz": [3, 450], "frequency_step_hz": 0.25}],
+      "spectrum_targets": [{"grip_force_n": 30, "point": "wrist", "frequencies_hz": (np.arange(1000) * 0.25 + 3.1)
+                            .tolist(), "transmissibility": [1.0] * 1000, "source": "test"}]},
+     r"resonance_targets\.0, spectrum_targets\.0: their harmonic step at 30 N is refused"),
+    ({"variables": {"v": {"parameters": ["skin_e_mpa"], "bounds": [0.5, float("inf")], "rationale": "r"}}},
+     "finite number"),
+    ({"variables": {"v": {"parameters": ["skin_e_mpa"], "bounds": [0.5, 2], "start": float("nan"), "rationale": "r"}}},
+     "finite number"),
+    ({"base_set": "no_such_set"}, "base_set: unknown parameter set"),
+])
+def test_config_refuses_what_a_forward_request_would(change, message):
+    """Defect 1: whatever a forward request of the fit would refuse (at the start or either bound
+    of a variable, a grip force, a resolution, a frequency grid, a non-finite number) is refused
+    with the configuration, naming its field, instead of crashing the fit at some evaluation."""
+    body = {"name": "unit_fit",
+            "variables": {"v": {"parameters": ["hand_tissue_c10_kpa"], "bounds": [0.5, 2], "rationale": "r"}},
+            "pressure_targets": [{"grip_force_n": 10, "peak_pressure_kpa": {"index": 110}},
+                                 {"grip_force_n": 40, "peak_pressure_kpa": {"index": 410}}]}
+    if "pressure_targets" in change:
+        change = {**change, "pressure_targets": body["pressure_targets"] + change["pressure_targets"]}
+    with pytest.raises(ValidationError, match=message):
+        CalibrationConfig.model_validate({**body, **change})
+
+
+def test_config_resolutions_are_the_meshs():
+    from typing import get_args
+
+    from solver import mesh
+    assert get_args(calibration.Resolution) == tuple(mesh.RESOLUTIONS)
+
+
+def test_a_refused_request_mid_fit_is_a_failed_evaluation():
+    """Defect 1, defended per evaluation: a forward model whose request is refused (a pydantic
+    ValidationError) fails that evaluation, naming the parameter values, and the fit goes on."""
+    model = closed_form()
+
+    def picky(overrides):
+        if overrides["hand_tissue_c10_kpa"] > 2 * BASE.hand_tissue_c10_kpa:
+            SimulationRequest.model_validate({"grip_force_n": 500})
+        return model(overrides)
+
+    cfg = config(pressure_targets=[], resonance_targets=[{"grip_force_n": 30, "frequency_hz": 25.0,
+                                                          "points": ["wrist"]}])
+    cal = Calibration(cfg, picky, log=lambda s: None)
+    report = cal.run()
+    refused = [e["failed"] for e in cal.evaluations if "ValidationError" in e.get("failed", "")]
+    assert refused and "hand_tissue_c10_kpa = " in refused[0] and "grip_force_n: Input should be" in refused[0]
+    assert report["result"]["factors"]["hand_stiffness"] <= 2.0
+
+
+class StandIn:
+    """The FE forward model replaced by a closed form (peak pressure 50 x C10), calls counted."""
+
+    calls = 0
+
+    def __init__(self, config):
+        self.config = config
+
+    def __call__(self, overrides):
+        StandIn.calls += 1
+        return Predictions([{"index": 50 * overrides.get("hand_tissue_c10_kpa", BASE.hand_tissue_c10_kpa)}], [])
+
+
+@pytest.fixture
+def cli_config(tmp_path, monkeypatch):
+    """A small configuration file for ``main`` with the stand-in forward model."""
+    monkeypatch.setattr(calibration, "FEForwardModel", StandIn)
+    StandIn.calls = 0
+
+    def write(name: str = "cli_fit") -> Path:
+        path = tmp_path / f"{name}.config.json"
+        path.write_text(json.dumps({
+            "name": name, "max_evaluations": 6,
+            "variables": {"v": {"parameters": ["hand_tissue_c10_kpa"], "bounds": [0.5, 2], "rationale": "r"}},
+            "pressure_targets": [{"grip_force_n": 30, "peak_pressure_kpa": {"index": 120}}]}))
+        return path
+    return write
+
+
+def test_cli_refuses_a_config_a_forward_request_would_refuse(tmp_path, capsys):
+    path = tmp_path / "nu.json"
+    path.write_text(json.dumps({"name": "t2", "variables": {
+        "v": {"parameters": ["skin_nu"], "bounds": [0.5, 2], "start": 2, "rationale": "r"}},
+        "pressure_targets": [{"grip_force_n": 30, "peak_pressure_kpa": {"index": 100}}]}))
+    assert calibration.main([str(path), "--out-dir", str(tmp_path), "--report-dir", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "variables.v.start: factor 2 gives skin_nu" in err and "Traceback" not in err
+
+
+def test_cli_checks_the_outputs_before_fitting(tmp_path, cli_config, capsys):
+    """Defect 2: an --out-dir that cannot be made is refused before the fit, not after it."""
+    (tmp_path / "a_file").write_text("")
+    rc = calibration.main([str(cli_config()), "--out-dir", str(tmp_path / "a_file" / "sets"),
+                           "--report-dir", str(tmp_path / "reports")])
+    assert rc == 2 and StandIn.calls == 0
+    assert f"cannot write to {tmp_path / 'a_file' / 'sets'}" in capsys.readouterr().err
+
+
+def test_cli_writes_the_report_before_the_set(tmp_path, cli_config, capsys, monkeypatch):
+    """Defect 2: an output that fails after the fit (here past the check) is a message and exit
+    3, and the report, written first, is kept."""
+    monkeypatch.setattr(calibration, "check_outputs", lambda paths, overwrite: None)
+    (tmp_path / "a_file").write_text("")
+    rc = calibration.main([str(cli_config()), "--out-dir", str(tmp_path / "a_file"),
+                           "--report-dir", str(tmp_path / "reports")])
+    assert rc == 3 and StandIn.calls > 0
+    assert f"cannot write {tmp_path / 'a_file' / 'cli_fit.json'}" in capsys.readouterr().err
+    report = json.loads((tmp_path / "reports" / "cli_fit.fit.json").read_text())
+    assert report["result"]["factors"]["v"] > 0 and (tmp_path / "reports" / "cli_fit.md").is_file()
+
+
+@pytest.mark.parametrize("text, message", [
+    ("[1, 2]", "must be a JSON object {...}, not an array [1, 2]"),
+    ('{"name": "t", "spectrum_targets": [{"grip_force_n": 30, "point": "wrist", "csv": 5}]}',
+     "spectrum_targets.0.csv: give the CSV file's path as a string, not the number 5"),
+    ('{"name": "t", "spectrum_targets": 5}', "spectrum_targets"),
+    ('{"name": ', "Expecting value"),
+])
+def test_cli_names_what_is_wrong_with_a_malformed_config(tmp_path, capsys, text, message):
+    """Defect 3: a file that is not a configuration object is a message and exit 2, no traceback."""
+    path = tmp_path / "bad.json"
+    path.write_text(text)
+    assert calibration.main([str(path), "--out-dir", str(tmp_path), "--report-dir", str(tmp_path)]) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_cli_help_is_whole_and_shows_the_default_out_dir(capsys):
+    """Defect 4: the description is the docstring's whole first sentence, and the defaults show."""
+    with pytest.raises(SystemExit):
+        calibration.main(["--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "to reference data, with the FE model itself as the forward model." in text
+    assert f"(default: {parameters.PARAMETER_SET_DIR}" in text and "--overwrite" in text
+
+
+def test_cli_refuses_to_overwrite_an_existing_set_unless_asked(tmp_path, cli_config, capsys):
+    """Defect 4: a configuration named like a set in --out-dir (a shipped one here) is refused
+    before the fit; with --overwrite the set is replaced."""
+    shipped = (parameters.PARAMETER_SET_DIR / "havsim2026_pressure.json").read_text()
+    (tmp_path / "sets").mkdir()
+    (tmp_path / "sets" / "havsim2026_pressure.json").write_text(shipped)
+    argv = [str(cli_config("havsim2026_pressure")), "--out-dir", str(tmp_path / "sets"),
+            "--report-dir", str(tmp_path / "reports")]
+    assert calibration.main(argv) == 2 and StandIn.calls == 0
+    assert "havsim2026_pressure.json exists already; give --overwrite" in capsys.readouterr().err
+    assert (tmp_path / "sets" / "havsim2026_pressure.json").read_text() == shipped
+    assert calibration.main([*argv, "--overwrite"]) == 0 and StandIn.calls > 0
+    assert "havsim calibrate havsim2026_pressure v1" in (tmp_path / "sets" / "havsim2026_pressure.json").read_text()
+
+
+def test_cli_a_fit_without_a_successful_evaluation_is_a_message(tmp_path, cli_config, capsys, monkeypatch):
+    """Every evaluation failing is exit 3 and a message, not a traceback; nothing is written."""
+    def fail(self, overrides):
+        raise ConvergenceError("grip did not converge", stage="grip")
+    monkeypatch.setattr(StandIn, "__call__", fail)
+    rc = calibration.main([str(cli_config()), "--out-dir", str(tmp_path / "sets"), "--report-dir", str(tmp_path / "r")])
+    assert rc == 3 and "every forward evaluation failed" in capsys.readouterr().err
+    assert not (tmp_path / "sets" / "cli_fit.json").exists()
