@@ -208,5 +208,14 @@ class SimulationRequest(_Strict):
             raise ValueError("'harmonic' is linearised about the gripped state and needs 'grip'")
         return sorted(set(analyses), key=["grip", "harmonic"].index)
 
+    @field_validator("harmonic")
+    @classmethod
+    def _asked_for(cls, harmonic: Harmonic, info: ValidationInfo) -> Harmonic:
+        """Harmonic settings without the harmonic analysis would be ignored: say so instead."""
+        if "harmonic" not in info.data.get("analyses", ["harmonic"]) and harmonic != Harmonic():
+            raise ValueError("harmonic settings are given but 'harmonic' is not in analyses; "
+                             'add it ("analyses": ["grip", "harmonic"]) or leave the settings out')
+        return harmonic
+
     def parameters(self) -> parameters.Parameters:
         return parameters.resolve(self.materials.parameter_set, self.materials.overrides)

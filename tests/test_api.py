@@ -143,6 +143,8 @@ INVALID = {
         **SPECTRUM, "frequencies_hz": [20.0, 800.0]}}}, "harmonic.measured_spectrum", "value_error", None),
     "unknown field": ({"grip_force_n": 30, "grip_force_lbf": 7}, "grip_force_lbf", "extra_forbidden", None),
     "harmonic without grip": ({"grip_force_n": 30, "analyses": ["harmonic"]}, "analyses", "value_error", None),
+    "harmonic settings without the analysis": ({"grip_force_n": 30, "harmonic": {"frequencies_hz": [10.0, 20.0]}},
+                                               "harmonic", "value_error", None),
 }
 
 
