@@ -66,3 +66,15 @@ def test_unwritable_output(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -
         "band_centres_hz": [16], "x_m_s2": [1], "y_m_s2": [1], "z_m_s2": [1]}}]}
     assert main([str(_write(tmp_path, ok)), "-o", str(tmp_path / "no" / "dir" / "r.json")]) == 2
     assert "cannot write" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("x_m_s2, printed, assessment", [(2.7903388027683165, "2.4996", "below action value"),
+                                                          (5.5860359133672, "5.004", "above limit value")])
+def test_the_summary_never_rounds_onto_a_threshold_it_is_not_on(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                                                x_m_s2: float, printed: str, assessment: str) -> None:
+    """"A(8) = 2.5 (below action value 2.5)" read as a contradiction: the figure gets the digits
+    that keep it off the threshold."""
+    band = {"band_centres_hz": [16], "x_m_s2": [x_m_s2], "y_m_s2": [0], "z_m_s2": [0]}
+    assert main([str(_write(tmp_path, {"tasks": [{"name": "grinder", "duration_h": 8, "third_octave": band}]}))]) == 0
+    summary = capsys.readouterr().err.splitlines()[-1]
+    assert summary.startswith(f"A(8) = {printed} m/s^2 ({assessment};"), summary

@@ -47,10 +47,21 @@ def band_table_csv(result: ExposureResult) -> str:
     return out.getvalue()
 
 
+def _figure(value: float, thresholds: tuple[float, ...]) -> str:
+    """``value`` to 3 significant digits, or as many more as keep it off a threshold it is not
+    on (2.4996 printed "2.5", then "below action value" 2.5 read as a contradiction)."""
+    for digits in range(3, 17):
+        text = f"{value:.{digits}g}"
+        if float(text) not in thresholds or value in thresholds:
+            return text
+    return repr(value)
+
+
 def _summary(result: ExposureResult) -> str:
     lines = [f"{t.name}: a_hv = {t.a_hv_m_s2:.3g} m/s^2 for {t.duration_h:g} h, "
              f"partial A(8) = {t.partial_a8_m_s2:.3g} m/s^2" for t in result.tasks]
-    lines.append(f"A(8) = {result.a8_m_s2:.3g} m/s^2 ({result.assessment}; action value "
+    a8 = _figure(result.a8_m_s2, (result.action_value_m_s2, result.limit_value_m_s2))
+    lines.append(f"A(8) = {a8} m/s^2 ({result.assessment}; action value "
                  f"{result.action_value_m_s2:g}, limit value {result.limit_value_m_s2:g} m/s^2)")
     return "\n".join(lines)
 
