@@ -145,13 +145,21 @@ def test_unknown_explicit_column() -> None:
     assert _loc(exc) == ("z_column",)
 
 
-def test_uneven_time_column_names_the_row() -> None:
-    t = np.arange(N) / FS
-    t[500] += 0.3 / FS  # 30 % late
-    text = "t,x,y,z\n" + "\n".join(f"{float(v)!r},0,0,0" for v in t)
+@pytest.mark.parametrize("edit, row", [(lambda t: np.delete(t, 500), 500),        # a missing sample
+                                       (lambda t: np.insert(t, 9000, t[9000] - 0.5 / FS), 9000),  # one too many
+                                       (lambda t: t + np.where(np.arange(t.size) == 500, 0.3 / FS, 0.0), 500),
+                                       (lambda t: t + np.where(np.arange(t.size) == 500, 0.6 / FS, 0.0), 500)])
+def test_uneven_time_column_names_the_row(edit, row: int) -> None:
+    text = "t,x,y,z\n" + "\n".join(f"{float(v)!r},0,0,0" for v in edit(np.arange(N) / FS))
     with pytest.raises(CsvInputError, match="evenly spaced") as exc:
         read_time_history_csv(text)
-    assert _loc(exc) == ("csv", 2 + 500, "t")  # the step into data row 500 (file line 502)
+    assert _loc(exc) == ("csv", 2 + row, "t")  # data row `row` is file line 2 + row
+
+
+def test_time_stamps_rounded_below_half_a_step_are_read() -> None:
+    """A 4 kHz record written with times to 0.1 ms (steps of 0.2 and 0.3 ms) is evenly sampled."""
+    text = "t,x,y,z\n" + "\n".join(f"{k / FS:.4f},0,0,0" for k in range(N))
+    assert read_time_history_csv(text).sampling_rate_hz == pytest.approx(FS, rel=1e-4)
 
 
 def test_decreasing_time_column() -> None:

@@ -14,7 +14,9 @@ spaces, ``_``, ``-`` and ``.`` ignored; a unit may follow in brackets, ``x [m/s^
 ``columns`` maps roles (``x``, ``y``, ``z``, ``time``) to exact header names for files whose
 names are not recognised (``{"x": "Ch1", ...}``). Other columns are allowed; every cell must
 be a finite number. With a time column the sampling rate is (N - 1) / (t_last - t_first), and
-every step must lie within :data:`MAX_STEP_DEVIATION` of the median step.
+every step must lie within :data:`MAX_STEP_DEVIATION` of the median step, or the column must be
+an even spacing written to a resolution finer than half a step (a 4 kHz record with times to
+0.1 ms has steps of 0.2 and 0.3 ms).
 
 Parsing (measured in docs/exposure.md): the header and the row structure are checked on the
 bytes (one ``bytes.translate`` leaves only the delimiters and line ends, which must read
@@ -323,6 +325,8 @@ def _rate_from_time(t: NDArray[np.float64], first_line: int, name: str) -> float
     step = np.diff(t)
     typical = float(np.median(step))
     uneven = np.abs(step - typical) > MAX_STEP_DEVIATION * abs(typical)
+    if typical > 0.0 and uneven.any() and _rounded_even_spacing(t):
+        uneven[:] = False
     if not typical > 0.0 or uneven.any():
         row = int(np.argmax(uneven)) if uneven.any() else 0
         raise _error(("csv", first_line + row + 1, name),
@@ -331,6 +335,18 @@ def _rate_from_time(t: NDArray[np.float64], first_line: int, name: str) -> float
                      f"{typical:.6g} s; samples must be evenly spaced in increasing time (within "
                      f"{100 * MAX_STEP_DEVIATION:g} %)", "csv_time_step")
     return float((t.size - 1) / (t[-1] - t[0]))
+
+
+def _rounded_even_spacing(t: NDArray[np.float64]) -> bool:
+    """Whether the times are t_first + k (t_last - t_first) / (N - 1) written to 10^-d s, a
+    resolution finer than half a step: each then lies within 10^-d of that spacing (half of it
+    from the rounding of its own, half from the two ends'). A missing or doubled sample moves
+    the later times by a step, more than that."""
+    spacing = (t[-1] - t[0]) / (t.size - 1)
+    resolution = next((10.0 ** -d for d in range(10) if np.allclose(np.round(t, d), t, rtol=0.0,
+                                                                       atol=1e-6 * 10.0 ** -d)), 0.0)
+    off = np.abs(t - (t[0] + spacing * np.arange(t.size)))
+    return 0.0 < resolution < spacing / 2 and bool(np.all(off <= resolution * (1.0 + 1e-6)))
 
 
 def _sampling_rate(history: CsvTimeHistory, given: float | None) -> float:
