@@ -182,3 +182,16 @@ def test_an_insert_reusing_a_deleted_job_writes_nothing(store: Store) -> None:
                      reused=["kept", "gone"])
     assert store.get("new") is None and store.get_batch("B") is None
     assert store.insert([new], None, claim, reused=["kept"]) is None  # the key was not taken
+
+
+def test_deleting_one_succeeded_twin_keeps_the_other_as_the_stored_result(service: JobService, store: Store) -> None:
+    """Twins (the same request queued twice) both succeed; the later took the dedup entry, and
+    deleting it made the service forget the earlier: the next identical request ran again."""
+    first, second = (service.submit("t1", request()).job for _ in range(2))
+    for job in (first, second):
+        finish(store, job.id)
+    service.cancel_or_delete("t1", second.id)
+    again = service.submit("t1", request())
+    assert again.deduplicated and again.job.id == first.id
+    service.cancel_or_delete("t1", first.id)
+    assert service.submit("t1", request()).created

@@ -8,6 +8,7 @@ Keys, all under ``{prefix}:``::
     status:{t}:{s}      zset job id -> seq, the tenant's jobs in status s (listing by status)
     running             zset job id -> lease expiry     queued             zset job id -> enqueued_at
     dedup:{t}:{key}     id of the succeeded job         idem:{t}:{scope}:{key}  JSON claim, 24 h TTL
+    twins:{t}:{key}     set of the succeeded jobs of that key (dedup falls back on them)
     workers             zset worker id -> last beat
 
 A transition WATCHes the job key, reads, and writes the record, its index entries and any result
@@ -190,6 +191,7 @@ class RedisStore(Store):
                 for name, data in completion.artifacts.items():
                     pipe.set(self._k("artifact", job_id, name), data)
                 pipe.set(self._k("dedup", new.tenant, new.dedup_key), job_id)
+                pipe.sadd(self._k("twins", new.tenant, new.dedup_key), job_id)
             return new
 
         return self.r.transaction(attempt, key, value_from_callable=True)
@@ -215,11 +217,16 @@ class RedisStore(Store):
         return found[:limit]
 
     def find_dedup(self, tenant: str, key: str) -> str | None:
+        """The last twin to succeed, or any other still stored (the dedup entry goes with its job)."""
         raw = self.r.get(self._k("dedup", tenant, key))
-        if raw is None:
-            return None
-        job = self.get(raw.decode())
-        return job.id if job is not None and job.status == "succeeded" else None
+        if raw is not None and self._succeeded(raw.decode()):
+            return raw.decode()
+        return next((i.decode() for i in sorted(self.r.smembers(self._k("twins", tenant, key)))
+                     if self._succeeded(i.decode())), None)
+
+    def _succeeded(self, job_id: str) -> bool:
+        job = self.get(job_id)
+        return job is not None and job.status == "succeeded"
 
     def expired_leases(self, now: float) -> list[str]:
         return [i.decode() for i in self.r.zrangebyscore(self._k("running"), "-inf", f"({now}")]
@@ -245,6 +252,7 @@ class RedisStore(Store):
             pipe.delete(key, self._k("result", job_id), *[self._k("artifact", job_id, n) for n in job.artifacts], *drop)
             pipe.zrem(self._k("tenant", job.tenant), job_id)
             pipe.zrem(self._status_key(job.tenant, job.status), job_id)
+            pipe.srem(self._k("twins", job.tenant, job.dedup_key), job_id)
             pipe.zrem(self._k("running"), job_id)
             pipe.zrem(self._k("queued"), job_id)
             return True

@@ -38,6 +38,8 @@ CREATE TABLE IF NOT EXISTS artifacts (job_id TEXT NOT NULL, name TEXT NOT NULL, 
                                       PRIMARY KEY (job_id, name));
 CREATE TABLE IF NOT EXISTS dedup (tenant TEXT NOT NULL, key TEXT NOT NULL, job_id TEXT NOT NULL,
                                   PRIMARY KEY (tenant, key));
+CREATE TABLE IF NOT EXISTS dedup_twins (tenant TEXT NOT NULL, key TEXT NOT NULL, job_id TEXT NOT NULL,
+                                        PRIMARY KEY (tenant, key, job_id));
 CREATE TABLE IF NOT EXISTS idempotency (tenant TEXT NOT NULL, scope TEXT NOT NULL, key TEXT NOT NULL,
                                         doc TEXT NOT NULL, created_at REAL NOT NULL,
                                         PRIMARY KEY (tenant, scope, key));
@@ -134,6 +136,7 @@ class SqliteStore(Store):
                     db.executemany("INSERT OR REPLACE INTO artifacts VALUES (?, ?, ?)",
                                    [(job_id, n, d) for n, d in completion.artifacts.items()])
                     db.execute("INSERT OR REPLACE INTO dedup VALUES (?, ?, ?)", (new.tenant, new.dedup_key, job_id))
+                    db.execute("INSERT OR IGNORE INTO dedup_twins VALUES (?, ?, ?)", (new.tenant, new.dedup_key, job_id))
             if cur.rowcount == 1:
                 return new
 
@@ -148,10 +151,14 @@ class SqliteStore(Store):
         return [JobRecord.model_validate_json(r[0]) for r in rows]
 
     def find_dedup(self, tenant: str, key: str) -> str | None:
-        row = self._db().execute("SELECT d.job_id FROM dedup d JOIN jobs j ON j.id = d.job_id "
-                                 "WHERE d.tenant=? AND d.key=? AND j.status='succeeded'",
-                                 (tenant, key)).fetchone()
-        return None if row is None else str(row[0])
+        """The last twin to succeed, or any other still stored (the dedup entry goes with its job)."""
+        for table in ("dedup", "dedup_twins"):
+            row = self._db().execute(f"SELECT d.job_id FROM {table} d JOIN jobs j ON j.id = d.job_id "
+                                     "WHERE d.tenant=? AND d.key=? AND j.status='succeeded' ORDER BY j.seq LIMIT 1",
+                                     (tenant, key)).fetchone()
+            if row is not None:
+                return str(row[0])
+        return None
 
     def expired_leases(self, now: float) -> list[str]:
         rows = self._db().execute("SELECT id FROM jobs WHERE status='running' AND lease_expires_at < ?",
@@ -175,6 +182,7 @@ class SqliteStore(Store):
             db.execute("DELETE FROM results WHERE job_id=?", (job_id,))
             db.execute("DELETE FROM artifacts WHERE job_id=?", (job_id,))
             db.execute("DELETE FROM dedup WHERE job_id=?", (job_id,))
+            db.execute("DELETE FROM dedup_twins WHERE job_id=?", (job_id,))
             held = None if job.idempotency_key is None else _held(db, job.tenant, "simulation", job.idempotency_key)
             if held is not None and held.target == job_id:
                 db.execute("DELETE FROM idempotency WHERE tenant=? AND scope='simulation' AND key=?",
