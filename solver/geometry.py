@@ -573,6 +573,39 @@ def _ellipse_wire(centre: Vec, semi: tuple[float, float], normal: Vec) -> int:
     return occ.addCurveLoop([occ.addEllipse(*centre, semi[0], semi[1], zAxis=list(normal), xAxis=[0, 1, 0])])
 
 
+def _fuse_hand(lay: Layout, capsules_first: bool) -> list[tuple[int, int]]:
+    """Fuse the palm loft and the digit capsules into the hand tissue (before clipping).
+
+    With ``capsules_first`` each capsule's cylinder (or cone) and spheres are fused into one
+    solid before the hand fuse: the same solid, reached by another sequence of booleans.
+    """
+    occ = gmsh.model.occ
+    palm = lay.palm
+    z = [0.0, 0.0, 1.0]
+    w1 = _ellipse_wire(palm.wrist_centre, palm.wrist_semi_axes, z)
+    w2 = _ellipse_wire(palm.knuckle_centre, palm.knuckle_semi_axes, z)
+    hand_parts = list(occ.addThruSections([w1, w2], makeSolid=True, makeRuled=False))
+    for s in lay.segments:
+        if s.region == HAND and s.name != "palm":
+            parts = _capsule_parts(s, s.name.endswith("proximal") or s.name == "thumb_metacarpal")
+            if capsules_first:
+                parts, _ = occ.fuse(parts[:1], parts[1:])
+            hand_parts += parts
+    hand, _ = occ.fuse(hand_parts[:1], hand_parts[1:])
+    return hand
+
+
+def _lost_tissue(hand: list[tuple[int, int]], lay: Layout) -> list[str]:
+    """Hand segments whose tissue is missing from the fused ``hand``: the midpoint of each
+    segment axis (palm: of the wrist and knuckle centres) must lie inside one of its solids."""
+    occ = gmsh.model.occ
+    occ.synchronize()
+    probes = {"palm": 0.5 * (lay.palm.wrist_centre + lay.palm.knuckle_centre)}
+    probes.update({s.name: 0.5 * (s.start + s.end) for s in lay.segments if s.region == HAND and s.name != "palm"})
+    return [name for name, p in probes.items()
+            if not any(gmsh.model.isInside(d, t, list(p)) for d, t in hand if d == 3)]
+
+
 def build_occ(lay: Layout) -> OccModel:
     """Create hand tissue, arm tissue (sharing the wrist face) with the bones cut out."""
     occ = gmsh.model.occ
@@ -583,13 +616,18 @@ def build_occ(lay: Layout) -> OccModel:
 
     palm = lay.palm
     z = [0.0, 0.0, 1.0]
-    w1 = _ellipse_wire(palm.wrist_centre, palm.wrist_semi_axes, z)
-    w2 = _ellipse_wire(palm.knuckle_centre, palm.knuckle_semi_axes, z)
-    hand_parts = list(occ.addThruSections([w1, w2], makeSolid=True, makeRuled=False))
-    for s in lay.segments:
-        if s.region == HAND and s.name != "palm":
-            hand_parts += _capsule_parts(s, s.name.endswith("proximal") or s.name == "thumb_metacarpal")
-    hand, _ = occ.fuse(hand_parts[:1], hand_parts[1:])
+    hand = _fuse_hand(lay, capsules_first=False)
+    lost = _lost_tissue(hand, lay)
+    if lost:
+        # OCC's one-shot fuse can drop a digit without an error, e.g. when the palm's knuckle
+        # face cuts the circle where a proximal phalanx's MCP sphere meets its cylinder just
+        # short of its distal-most point (docs/geometry.md, "Fusing the hand"); fusing each
+        # capsule on its own first gives the same solid.
+        occ.remove(hand, recursive=True)
+        hand = _fuse_hand(lay, capsules_first=True)
+        lost = _lost_tissue(hand, lay)
+        if lost:
+            raise MeshingError(f"fusing the hand tissue lost {', '.join(lost)}", stage="mesh")
     w = palm.wrist_centre
     half = occ.addBox(w[0] - 500, w[1] - 500, w[2] - 1000, 1000, 1000, 1000)
     hand, _ = occ.intersect(hand, [(3, half)])

@@ -342,3 +342,49 @@ def test_an_interrupt_during_meshing_is_not_taken_for_a_gmsh_failure(monkeypatch
     monkeypatch.setattr(gmsh.model.mesh, "generate", interrupted)
     with pytest.raises(Interrupt):
         build_mesh(HandSize(hand_length_mm=191.0), Handle(), Posture(), "coarse")
+
+
+def _tissue_probes(lay) -> dict[str, list[np.ndarray]]:
+    """Points in each hand segment's tissue, between its bone (0.40 r) and its skin: the mid-axis
+    point offset by 0.7 r along +-y (palm: mid-way between the wrist and knuckle centres, offset
+    by 0.7 of the knuckle half thickness along +-x, outside the metacarpal slab)."""
+    mid = 0.5 * (lay.palm.wrist_centre + lay.palm.knuckle_centre)
+    b = lay.palm.knuckle_semi_axes[1]
+    out = {"palm": [mid + [sign * 0.7 * b, 0.0, 0.0] for sign in (-1.0, 1.0)]}
+    for s in lay.segments:
+        if s.region == geo.HAND and s.name != "palm":
+            mid, r = 0.5 * (s.start + s.end), 0.5 * (s.r_start + s.r_end)
+            out[s.name] = [mid + [0.0, sign * 0.7 * r, 0.0] for sign in (-1.0, 1.0)]
+    return out
+
+
+@pytest.mark.parametrize("diameter", [30.0, 40.0])
+def test_hand_tissue_keeps_every_digit(diameter):
+    """On 26-33 mm handles (default hand) OCC's one-shot fuse of palm and capsules dropped the
+    ring finger (its MCP sphere-cylinder seam circle dips just below the palm's knuckle face), so
+    the mesh lost three bone holes; build_occ must detect that and fuse capsule by capsule."""
+    lay = geo.layout(anthropometry(HandSize()), Handle(diameter_mm=diameter), Posture(), 0.5)
+    gmsh.initialize(readConfigFiles=False)
+    try:
+        gmsh.option.setNumber("General.Terminal", 0)
+        model = geo.build_occ(lay)
+        outside = [name for name, pts in _tissue_probes(lay).items()
+                   for p in pts if not gmsh.model.isInside(3, model.hand_volume, list(p))]
+    finally:
+        gmsh.finalize()
+    assert outside == []
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("hand, diameter", [((193.3, 88.3), 26.0), ((193.3, 88.3), 30.0), ((193.3, 88.3), 32.0),
+                                            ((193.3, 88.3), 33.0), ((207.0, 95.0), 30.0)])
+def test_thin_handles_mesh_at_coarse(hand, diameter):
+    """Common tool grips (26-33 mm; 28-36 mm for a 207 x 95 mm hand) used to fail with 'tissue
+    boundary has 17 closed surfaces, expected 20'."""
+    m = build_mesh(HandSize(hand_length_mm=hand[0], hand_breadth_mm=hand[1]), Handle(diameter_mm=diameter),
+                   Posture(), "coarse")
+    assert [b.name for b in m.bones] == list(BONES)
+    assert all(b.tied_nodes.size > 0 for b in m.bones)
+    assert 7000 < len(m.nodes) < 10000
+    assert tet10_jacobians(m.nodes, m.tets).min() > 0
+    assert (radial(m.nodes) - m.handle.radius_m).min() >= -m.interference_m - 2e-5
