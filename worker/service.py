@@ -13,7 +13,7 @@ import logging
 import time
 import uuid
 from dataclasses import dataclass
-from typing import Any, Callable, Literal
+from typing import Any, Callable, Literal, TypeVar
 
 from solver import MODEL_VERSION, parameters
 from solver.request import SimulationRequest
@@ -61,6 +61,22 @@ def request_dedup_key(request: SimulationRequest, doc: dict[str, Any]) -> str:
     return dedup_key(doc, MODEL_VERSION, inputs)
 
 
+T = TypeVar("T")
+
+
+def _tried(attempt: Callable[[bool], T | None]) -> T | None:
+    """``attempt(reuse)`` up to SUBMIT_TRIES times, until it answers: it starts over on None (a
+    claim dropped) or ``ReusedJobGone``; the last try is told to reuse no stored twin."""
+    for n in range(SUBMIT_TRIES):
+        try:
+            out = attempt(n < SUBMIT_TRIES - 1)
+        except ReusedJobGone:
+            continue
+        if out is not None:
+            return out
+    return None
+
+
 class JobService:
     def __init__(self, store: Store, send: Callable[[str], None]) -> None:
         self.store, self.send = store, send
@@ -98,14 +114,10 @@ class JobService:
 
         A key whose job was deleted is dropped and the request submitted as new, and so is one
         whose stored twin is deleted before the key can point to it; the last try reuses nothing."""
-        for attempt in range(SUBMIT_TRIES):
-            try:
-                sub = self._submit(tenant, request, idempotency_key, reuse=attempt < SUBMIT_TRIES - 1)
-            except ReusedJobGone:
-                continue
-            if sub is not None:
-                return sub
-        raise IdempotencyConflict("the job this Idempotency-Key created no longer exists")
+        sub = _tried(lambda reuse: self._submit(tenant, request, idempotency_key, reuse))
+        if sub is None:
+            raise IdempotencyConflict("the job this Idempotency-Key created no longer exists")
+        return sub
 
     def _submit(self, tenant: str, request: SimulationRequest, idempotency_key: str | None,
                 reuse: bool) -> Submission | None:
@@ -142,12 +154,9 @@ class JobService:
         """Many jobs and a batch record, written together; requests already computed reuse
         their stored results (looked for again if one of them is deleted before the write; the
         last try reuses nothing)."""
-        for _ in range(SUBMIT_TRIES - 1):
-            try:
-                return self._submit_batch(tenant, requests, idempotency_key, reuse=True)
-            except ReusedJobGone:
-                continue
-        return self._submit_batch(tenant, requests, idempotency_key, reuse=False)
+        sub = _tried(lambda reuse: self._submit_batch(tenant, requests, idempotency_key, reuse))
+        assert sub is not None  # a try that reuses nothing has nothing to start over for
+        return sub
 
     def _submit_batch(self, tenant: str, requests: list[SimulationRequest], idempotency_key: str | None,
                       reuse: bool) -> BatchSubmission:

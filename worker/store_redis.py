@@ -20,8 +20,8 @@ and a newest-first pager that has passed a ``seq`` never misses a job committed 
 A store written before the ``status:`` index existed gets it built once, when a store object
 first lists by status and finds ``schema`` below ``SCHEMA_VERSION`` (``_build_status_index``);
 until then (a Redis that refuses the writes, say) listing by status reads the tenant's records
-as before. Listing by status still checks each record's status, so an entry left stale by a transition racing the
-build is never served. Workers of an earlier version do not keep the index: a job they finish
+as before. Listing by status still checks each record's status, so an entry left stale by a
+transition racing the build is never served. Workers of an earlier version do not keep the index: a job they finish
 after it was built is missing from listings by status (not from the plain listing), so a
 deployment stops them before starting this version's.
 """
