@@ -178,7 +178,11 @@ def harmonic_result(system: HandArmSystem, state: GripState, spec: Harmonic,
     solved_hz = np.union1d(freqs, measured_hz)  # a measured line between two swept ones is solved, not interpolated
     sweep = frequency_response(lin.K, lin.C, lin.M, lin.F, selector, solved_hz, method=spec.method,
                                progress=progress)
-    H = sweep.transfer[np.searchsorted(solved_hz, freqs)]
+
+    def transfer_at(f: NDArray) -> NDArray:
+        return sweep.transfer[np.searchsorted(solved_hz, f)]
+
+    H = transfer_at(freqs)
     amplitudes = np.full(3, spec.acceleration_m_s2)
     mag = excitation.transmissibility(H)
     rss = excitation.rss_transmissibility(H, amplitudes)
@@ -194,7 +198,7 @@ def harmonic_result(system: HandArmSystem, state: GripState, spec: Harmonic,
     measured = None
     if spec.measured_spectrum is not None:
         ms = spec.measured_spectrum
-        exc, resp, resp_rss = excitation.measured_response(sweep.transfer[np.searchsorted(solved_hz, measured_hz)], ms)
+        exc, resp, resp_rss = excitation.measured_response(transfer_at(measured_hz), ms)
         measured = MeasuredResponse(
             frequencies_hz=list(ms.frequencies_hz),
             excitation_m_s2={a: exc[:, i].tolist() for i, a in enumerate("xyz")},

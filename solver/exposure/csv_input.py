@@ -321,13 +321,12 @@ def _raise_bad_cell(text: str, first_line: int, names: list[str]) -> None:
 def _rate_from_time(t: NDArray[np.float64], first_line: int, name: str) -> float:
     """fs = (N - 1) / (t_last - t_first). Every step must lie within MAX_STEP_DEVIATION of the
     median step (the median, so that one late sample is reported where it is, not as a shift
-    of the mean that makes the first step look wrong)."""
+    of the mean that makes the first step look wrong), or the column be a rounded even spacing
+    (``_rounded_even_spacing``)."""
     step = np.diff(t)
     typical = float(np.median(step))
     uneven = np.abs(step - typical) > MAX_STEP_DEVIATION * abs(typical)
-    if typical > 0.0 and uneven.any() and _rounded_even_spacing(t):
-        uneven[:] = False
-    if not typical > 0.0 or uneven.any():
+    if not typical > 0.0 or (uneven.any() and not _rounded_even_spacing(t)):
         row = int(np.argmax(uneven)) if uneven.any() else 0
         raise _error(("csv", first_line + row + 1, name),
                      f"column {name!r}: the step from line {first_line + row} to "
