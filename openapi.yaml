@@ -1598,6 +1598,9 @@ components:
             type: number
           type: object
           title: Overrides
+          description: Parameter values replacing the set's, each named with its unit (e.g. skin_e_mpa)
+            and within its physical range; a value outside it (often one in another unit) is refused naming
+            the parameter and the bound
       additionalProperties: false
       type: object
       title: Materials

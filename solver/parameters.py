@@ -21,56 +21,63 @@ DEFAULT_SET = "havsim2026_pressure"
 
 
 class Parameters(BaseModel):
-    """Every physical parameter of the model. Field names carry their units."""
+    """Every physical parameter of the model. Field names carry their units.
+
+    The bounds are physical envelopes, not calibration ranges: wide enough for every shipped set,
+    every calibration configuration and the studies in the docs, narrow enough that a value in
+    the wrong unit (Pa for kPa, g/cm^3 for kg/m^3, m for mm, ms for s) is refused by the request
+    instead of running. D1 between 0.1 and 100 1/MPa keeps the bulk modulus 2/D1 between 20 kPa
+    and 20 MPa, from compressible foam to 2000 times the tissue's shear modulus.
+    """
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     # Soft tissue, Mooney-Rivlin in the Abaqus form of Eq. (1); D1 in 1/MPa (MODEL.md 2).
     # C20 (I1bar - 3)^2 and C30 (I1bar - 3)^3 stiffen it at finite strain
     # (solver.materials.MooneyRivlin); 0 is Eq. (1).
-    hand_tissue_c10_kpa: float = Field(gt=0)
-    hand_tissue_c01_kpa: float = Field(ge=0)
-    hand_tissue_c20_kpa: float = Field(default=0.0, ge=0)
-    hand_tissue_c30_kpa: float = Field(default=0.0, ge=0)
-    hand_tissue_d1_per_mpa: float = Field(gt=0)
-    hand_tissue_density_kg_m3: float = Field(gt=0)
-    arm_tissue_c10_kpa: float = Field(gt=0)
-    arm_tissue_c01_kpa: float = Field(ge=0)
-    arm_tissue_c20_kpa: float = Field(default=0.0, ge=0)
-    arm_tissue_c30_kpa: float = Field(default=0.0, ge=0)
-    arm_tissue_d1_per_mpa: float = Field(gt=0)
-    arm_tissue_density_kg_m3: float = Field(gt=0)
+    hand_tissue_c10_kpa: float = Field(ge=0.01, le=1000)
+    hand_tissue_c01_kpa: float = Field(ge=0, le=1000)
+    hand_tissue_c20_kpa: float = Field(default=0.0, ge=0, le=10000)
+    hand_tissue_c30_kpa: float = Field(default=0.0, ge=0, le=10000)
+    hand_tissue_d1_per_mpa: float = Field(ge=0.1, le=100)
+    hand_tissue_density_kg_m3: float = Field(ge=500, le=5000)
+    arm_tissue_c10_kpa: float = Field(ge=0.01, le=1000)
+    arm_tissue_c01_kpa: float = Field(ge=0, le=1000)
+    arm_tissue_c20_kpa: float = Field(default=0.0, ge=0, le=10000)
+    arm_tissue_c30_kpa: float = Field(default=0.0, ge=0, le=10000)
+    arm_tissue_d1_per_mpa: float = Field(ge=0.1, le=100)
+    arm_tissue_density_kg_m3: float = Field(ge=500, le=5000)
     # Skin: linear elastic membrane on the outer surface (Table 2).
-    skin_e_mpa: float = Field(gt=0)
+    skin_e_mpa: float = Field(ge=0.01, le=100)
     skin_nu: float = Field(ge=0, lt=0.5)
-    skin_density_kg_m3: float = Field(gt=0)
-    skin_thickness_mm: float = Field(gt=0, le=5)
+    skin_density_kg_m3: float = Field(ge=500, le=5000)
+    skin_thickness_mm: float = Field(ge=0.1, le=5)
     # Bones: rigid bodies with mass and inertia at this density (Table 2).
-    bone_density_kg_m3: float = Field(gt=0)
+    bone_density_kg_m3: float = Field(ge=500, le=5000)
     # Joints (MODEL.md 3, Table 2): rotational stiffness N m/rad and damping N m s/rad.
-    finger_joint_stiffness_n_m_per_rad: float = Field(gt=0)
-    finger_joint_damping_n_m_s_per_rad: float = Field(ge=0)
-    wrist_joint_stiffness_n_m_per_rad: float = Field(gt=0)
-    wrist_joint_damping_n_m_s_per_rad: float = Field(ge=0)
-    elbow_joint_stiffness_n_m_per_rad: float = Field(gt=0)
-    elbow_joint_damping_n_m_s_per_rad: float = Field(ge=0)
-    shoulder_joint_stiffness_n_m_per_rad: float = Field(gt=0)
-    shoulder_joint_damping_n_m_s_per_rad: float = Field(ge=0)
-    thumb_joint_stiffness_n_m_per_rad: float = Field(gt=0)
-    thumb_joint_damping_n_m_s_per_rad: float = Field(ge=0)
-    shoulder_ground_stiffness_n_per_m: float = Field(gt=0)
+    finger_joint_stiffness_n_m_per_rad: float = Field(gt=0, le=1000)
+    finger_joint_damping_n_m_s_per_rad: float = Field(ge=0, le=100)
+    wrist_joint_stiffness_n_m_per_rad: float = Field(gt=0, le=1000)
+    wrist_joint_damping_n_m_s_per_rad: float = Field(ge=0, le=100)
+    elbow_joint_stiffness_n_m_per_rad: float = Field(gt=0, le=1000)
+    elbow_joint_damping_n_m_s_per_rad: float = Field(ge=0, le=100)
+    shoulder_joint_stiffness_n_m_per_rad: float = Field(gt=0, le=1000)
+    shoulder_joint_damping_n_m_s_per_rad: float = Field(ge=0, le=100)
+    thumb_joint_stiffness_n_m_per_rad: float = Field(gt=0, le=1000)
+    thumb_joint_damping_n_m_s_per_rad: float = Field(ge=0, le=100)
+    shoulder_ground_stiffness_n_per_m: float = Field(gt=0, le=1e8)
     # Grip (MODEL.md 4.1): DIP : PIP : MCP moment ratio, Coulomb friction.
-    moment_ratio_dip: float = Field(gt=0)
-    moment_ratio_pip: float = Field(gt=0)
-    moment_ratio_mcp: float = Field(gt=0)
+    moment_ratio_dip: float = Field(ge=0.01, le=100)
+    moment_ratio_pip: float = Field(ge=0.01, le=100)
+    moment_ratio_mcp: float = Field(ge=0.01, le=100)
     friction_coefficient: float = Field(ge=0, le=2)
     # Rayleigh damping alpha M + beta K per tissue (MODEL.md 2; calibration parameters).
-    hand_tissue_rayleigh_alpha_per_s: float = Field(ge=0)
-    hand_tissue_rayleigh_beta_s: float = Field(ge=0)
-    arm_tissue_rayleigh_alpha_per_s: float = Field(ge=0)
-    arm_tissue_rayleigh_beta_s: float = Field(ge=0)
-    skin_rayleigh_alpha_per_s: float = Field(ge=0)
-    skin_rayleigh_beta_s: float = Field(ge=0)
+    hand_tissue_rayleigh_alpha_per_s: float = Field(ge=0, le=1000)
+    hand_tissue_rayleigh_beta_s: float = Field(ge=0, le=0.1)
+    arm_tissue_rayleigh_alpha_per_s: float = Field(ge=0, le=1000)
+    arm_tissue_rayleigh_beta_s: float = Field(ge=0, le=0.1)
+    skin_rayleigh_alpha_per_s: float = Field(ge=0, le=1000)
+    skin_rayleigh_beta_s: float = Field(ge=0, le=0.1)
 
 
 class ParameterSet(BaseModel):

@@ -65,7 +65,11 @@ class Materials(_Strict):
     """A named parameter set (Table 2) with per-parameter overrides in the set's own units."""
 
     parameter_set: str = Field(parameters.DEFAULT_SET, description="Name of a shipped parameter set")
-    overrides: dict[str, FiniteFloat] = Field(default_factory=dict)
+    overrides: dict[str, FiniteFloat] = Field(
+        default_factory=dict,
+        description="Parameter values replacing the set's, each named with its unit (e.g. skin_e_mpa) and within "
+                    "its physical range; a value outside it (often one in another unit) is refused naming the "
+                    "parameter and the bound")
 
     @field_validator("parameter_set")
     @classmethod

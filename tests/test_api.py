@@ -132,7 +132,12 @@ INVALID = {
     "unknown override": ({"grip_force_n": 30, "materials": {"overrides": {"bogus_kpa": 1.0}}},
                          "materials.overrides", "value_error", None),
     "override below its bound": ({"grip_force_n": 30, "materials": {"overrides": {"hand_tissue_c10_kpa": -5}}},
-                                 "materials.overrides.hand_tissue_c10_kpa", "greater_than", {"gt": 0.0}),
+                                 "materials.overrides.hand_tissue_c10_kpa", "greater_than_equal", {"ge": 0.01}),
+    "override in the wrong unit (Pa for kPa)": ({"grip_force_n": 30, "materials": {"overrides": {
+        "hand_tissue_c10_kpa": 1900}}}, "materials.overrides.hand_tissue_c10_kpa", "less_than_equal", {"le": 1000.0}),
+    "override in the wrong unit (ms for s)": ({"grip_force_n": 30, "materials": {"overrides": {
+        "arm_tissue_rayleigh_beta_s": 1.0}}}, "materials.overrides.arm_tissue_rayleigh_beta_s", "less_than_equal",
+        {"le": 0.1}),
     "unknown output point": ({"grip_force_n": 30, "harmonic": {"output_points": ["elbow"]}},
                              "harmonic.output_points", "value_error", None),
     "no output points": ({"grip_force_n": 30, "harmonic": {"output_points": []}},
