@@ -20,10 +20,13 @@ paths:
           - type: string
             minLength: 1
             maxLength: 200
+            pattern: ^[ -~]+$
           - type: 'null'
-          description: Retries with the same key return the same job
+          description: Retries with the same key return the same job; printable ASCII (a structured-field
+            string, RFC 8941)
           title: Idempotency-Key
-        description: Retries with the same key return the same job
+        description: Retries with the same key return the same job; printable ASCII (a structured-field
+          string, RFC 8941)
       requestBody:
         required: true
         content:
@@ -571,10 +574,13 @@ paths:
           - type: string
             minLength: 1
             maxLength: 200
+            pattern: ^[ -~]+$
           - type: 'null'
-          description: Retries with the same key return the same job
+          description: Retries with the same key return the same job; printable ASCII (a structured-field
+            string, RFC 8941)
           title: Idempotency-Key
-        description: Retries with the same key return the same job
+        description: Retries with the same key return the same job; printable ASCII (a structured-field
+          string, RFC 8941)
       requestBody:
         required: true
         content:

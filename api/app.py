@@ -45,7 +45,9 @@ from worker.store import JobRecord, open_store
 
 API_VERSION = "0.1.0"
 IdempotencyKey = Annotated[str | None, Header(alias="Idempotency-Key", min_length=1, max_length=200,
-                                              description="Retries with the same key return the same job")]
+                                              pattern=r"^[ -~]+$",
+                                              description="Retries with the same key return the same job; "
+                                                          "printable ASCII (a structured-field string, RFC 8941)")]
 
 
 def _headers(**described: str) -> dict[str, Any]:

@@ -288,8 +288,9 @@ def test_idempotency_key_returns_the_same_job(api: Api) -> None:
     assert other.status_code == 202 and other.json()["id"] != first.json()["id"]  # keys are per tenant
     reused = api.alice.post("/v1/simulations", json={**COARSE, "grip_force_n": 40}, headers={"Idempotency-Key": "abc"})
     assert "different request body" in assert_problem(reused, 409, "idempotency-key-reused")["detail"]
-    long_key = api.alice.post("/v1/simulations", json=COARSE, headers={"Idempotency-Key": "k" * 201})
-    assert assert_problem(long_key, 422, "validation-error")["errors"][0]["field"] == "Idempotency-Key"
+    for bad_key in ("k" * 201, "ключ".encode()):  # too long; UTF-8 bytes that Starlette reads as latin-1
+        bad = api.alice.post("/v1/simulations", json=COARSE, headers={"Idempotency-Key": bad_key})
+        assert assert_problem(bad, 422, "validation-error")["errors"][0]["field"] == "Idempotency-Key"
     assert job_ids(api.alice) == [first.json()["id"]]
 
 
