@@ -771,6 +771,60 @@ paths:
                 $ref: '#/components/schemas/Problem'
       security:
       - HTTPBearer: []
+  /v1/parameter-sets/{name}:
+    get:
+      summary: A parameter set's values, sources and the range of each parameter
+      operationId: parameter_set_v1_parameter_sets__name__get
+      security:
+      - HTTPBearer: []
+      parameters:
+      - name: name
+        in: path
+        required: true
+        schema:
+          type: string
+          title: Name
+      responses:
+        '200':
+          description: Successful Response
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ParameterSetDetail'
+        '401':
+          description: No or an unknown API key
+          headers:
+            WWW-Authenticate:
+              description: 'The scheme to authenticate with: Bearer'
+              schema:
+                type: string
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '404':
+          description: No parameter set of that name
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '422':
+          description: The request does not validate; `errors` names each field
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '503':
+          description: The job store did not answer
+          headers:
+            Retry-After:
+              description: Seconds to wait before sending again
+              schema:
+                type: string
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
   /v1/exposure:
     post:
       summary: Daily exposure A(8) per ISO 5349-1 (synchronous)
@@ -1697,6 +1751,49 @@ components:
       additionalProperties: false
       type: object
       title: MeshSpec
+    ParameterSetDetail:
+      properties:
+        name:
+          type: string
+          title: Name
+        version:
+          type: string
+          title: Version
+        description:
+          type: string
+          title: Description
+        sources:
+          additionalProperties:
+            type: string
+          type: object
+          title: Sources
+          description: Where the values come from, by parameter or group
+        parameters:
+          additionalProperties:
+            type: number
+          type: object
+          title: Parameters
+          description: Every parameter's value, in the unit its name states
+        ranges:
+          additionalProperties:
+            additionalProperties:
+              type: number
+            type: object
+          type: object
+          title: Ranges
+          description: Each parameter's physical range as bounds by kind (ge, gt, le, lt); an override
+            outside it is refused
+      type: object
+      required:
+      - name
+      - version
+      - description
+      - sources
+      - parameters
+      - ranges
+      title: ParameterSetDetail
+      description: 'A shipped parameter set whole: what ``materials.overrides`` may change, and within
+        what.'
     ParameterSetInfo:
       properties:
         name:

@@ -28,7 +28,8 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from api import problems
 from api.problems import Problem, ProblemError
-from api.schemas import MAX_BATCH_SIZE, Batch, BatchCreate, Health, Job, JobPage, Presets, ParameterSetInfo, Readiness
+from api.schemas import (MAX_BATCH_SIZE, Batch, BatchCreate, Health, Job, JobPage, ParameterSetDetail, ParameterSetInfo,
+                         Presets, Readiness)
 from solver import MODEL_VERSION, parameters
 from solver.errors import SolverError
 from solver.exposure.assessment import assess
@@ -469,6 +470,17 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                        mesh_resolutions=list(get_args(MeshSpec.model_fields["resolution"].annotation)),
                        analyses=["grip", "harmonic"], max_frequencies=MAX_FREQUENCIES,
                        max_batch_size=MAX_BATCH_SIZE)
+
+    @v1.get("/parameter-sets/{name}", response_model=ParameterSetDetail,
+            summary="A parameter set's values, sources and the range of each parameter",
+            responses={404: _problem("No parameter set of that name")})
+    def parameter_set(name: str, tenant_id: Tenant) -> ParameterSetDetail:
+        if name not in parameters.available_sets():
+            raise ProblemError(404, "not-found", f"no parameter set {name!r}; available: {parameters.available_sets()}")
+        pset = parameters.load_set(name)
+        return ParameterSetDetail(name=pset.name, version=pset.version, description=pset.description,
+                                  sources=pset.sources, parameters=pset.parameters.model_dump(),
+                                  ranges=parameters.ranges())
 
     @v1.post("/exposure", response_model=ExposureResult, summary="Daily exposure A(8) per ISO 5349-1 (synchronous)",
              description="Body: an ExposureRequest as JSON, or one task's measured time history as CSV "

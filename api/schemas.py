@@ -104,6 +104,16 @@ class ParameterSetInfo(BaseModel):
     description: str
 
 
+class ParameterSetDetail(ParameterSetInfo):
+    """A shipped parameter set whole: what ``materials.overrides`` may change, and within what."""
+
+    sources: dict[str, str] = Field(description="Where the values come from, by parameter or group")
+    parameters: dict[str, float] = Field(description="Every parameter's value, in the unit its name states")
+    ranges: dict[str, dict[str, float]] = Field(
+        description="Each parameter's physical range as bounds by kind (ge, gt, le, lt); an override outside "
+                    "it is refused")
+
+
 class Presets(BaseModel):
     model_version: str
     postures: list[str]

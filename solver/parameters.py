@@ -106,6 +106,14 @@ def load_set(name: str) -> ParameterSet:
     return ParameterSet.model_validate(json.loads(path.read_text()))
 
 
+def ranges() -> dict[str, dict[str, float]]:
+    """Each parameter's range as its bounds by kind: ``{"skin_nu": {"ge": 0.0, "lt": 0.5}, ...}``
+    (``ge``/``gt`` below, ``le``/``lt`` above; the field's own constraints, so never out of step)."""
+    kinds = ("ge", "gt", "le", "lt")
+    return {name: {k: float(getattr(c, k)) for c in field.metadata for k in kinds if hasattr(c, k)}
+            for name, field in Parameters.model_fields.items()}
+
+
 def resolve(name: str, overrides: dict[str, float]) -> Parameters:
     """The parameters of set ``name`` with ``overrides`` applied and re-validated."""
     base = load_set(name).parameters.model_dump()

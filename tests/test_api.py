@@ -7,6 +7,7 @@ import base64
 import csv
 import io
 import json
+import math
 import socket
 import subprocess
 import time
@@ -475,6 +476,23 @@ def test_presets(api: Api) -> None:
     assert p["output_points"][0] == "shoulder" and len(p["output_points"]) == 8
     assert set(p["output_points"]) < set(p["landmarks"]) and "index_distal_dorsal" in p["landmarks"]
     assert p["mesh_resolutions"] == ["coarse", "default", "fine"] and p["max_frequencies"] == 2000
+
+
+def test_parameter_set_serves_values_sources_and_the_ranges_validation_applies(api: Api) -> None:
+    """``/v1/parameter-sets/{name}``: Table 2's values with units in their names, and the range of
+    each parameter, which is the one a request's override is checked against."""
+    p = api.alice.get("/v1/parameter-sets/wang2022").json()
+    assert p["name"] == "wang2022" and p["parameters"]["hand_tissue_c10_kpa"] == 1.9 and p["sources"]
+    assert p["ranges"]["skin_nu"] == {"ge": 0.0, "lt": 0.5} and set(p["ranges"]) == set(p["parameters"])
+    for name, bounds in p["ranges"].items():
+        value = p["parameters"][name]
+        assert bounds.get("ge", -math.inf) <= value <= bounds.get("le", math.inf), name
+        assert bounds.get("gt", -math.inf) < value < bounds.get("lt", math.inf), name
+    top = p["ranges"]["skin_e_mpa"]["le"]
+    for value, status in ((top, 202), (top * 1.001, 422)):
+        body = {**COARSE, "materials": {"parameter_set": "wang2022", "overrides": {"skin_e_mpa": value}}}
+        assert api.alice.post("/v1/simulations", json=body).status_code == status
+    assert_problem(api.alice.get("/v1/parameter-sets/nope"), 404, "not-found")
 
 
 def test_readyz_needs_a_live_worker(api: Api) -> None:
