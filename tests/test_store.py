@@ -124,10 +124,24 @@ def test_an_attempt_past_the_hard_time_limit_fails_instead_of_being_requeued(sto
     t = time.time()
     for job in (short, long):
         assert store.acquire(job.id, "w1", t, 2.0) is not None
+    assert store.renew(long.id, "w1", t + 100.5, 2.0) is not None  # its keeper renewed until the kill
     assert store.requeue_expired(short.id, t + 3.0, max_attempts=3, time_limit_s=100.0).status == "queued"
     killed = store.requeue_expired(long.id, t + 103.0, max_attempts=3, time_limit_s=100.0)
     assert (killed.status, killed.error["type"], killed.attempts) == ("failed", "time-limit-exceeded", 1)
     assert store.acquire(short.id, "w2", t + 200.0, 2.0).attempt_started_at == t + 200.0
+
+
+def test_an_attempt_reaped_long_after_its_worker_died_is_requeued(store: Store) -> None:
+    """A worker killed 5 s into its job, and no worker up for longer than the hard limit (a
+    redeploy after ``docker compose stop -t 0``): the attempt ran 5 s, so the first reaper to
+    run requeues the job; it failed ``time-limit-exceeded`` ("ran 500 s") instead."""
+    job = new_job()
+    store.insert([job])
+    t = time.time()
+    store.acquire(job.id, "w1", t, 2.0)
+    assert store.renew(job.id, "w1", t + 5.0, 2.0, "grip", 0.4) is not None
+    again = store.requeue_expired(job.id, t + 500.0, max_attempts=3, time_limit_s=100.0)
+    assert (again.status, again.attempts, again.error) == ("queued", 1, None)
 
 
 def test_the_reaper_fails_an_attempt_killed_at_the_hard_time_limit(store: Store, tmp_path) -> None:
@@ -138,8 +152,9 @@ def test_the_reaper_fails_an_attempt_killed_at_the_hard_time_limit(store: Store,
     killed, lost = new_job(), new_job()
     store.insert([killed, lost])
     now = time.time()
-    assert store.acquire(killed.id, "w1", now - 10.0, 1.0) is not None    # ran 10 s, lease gone
-    assert store.acquire(lost.id, "w1", now - 1.5, 1.0) is not None       # ran 1.5 s, lease gone
+    assert store.acquire(killed.id, "w1", now - 10.0, 1.0) is not None
+    assert store.renew(killed.id, "w1", now - 7.5, 1.0) is not None       # held its lease 3.5 s, gone since
+    assert store.acquire(lost.id, "w1", now - 1.5, 1.0) is not None       # held it 1 s, gone since
     sent: list[str] = []
     done = Reaper(settings, store, sent.append, "reaper").tick()
     assert done["failed"] == [killed.id] and done["requeued"] == sent == [lost.id]

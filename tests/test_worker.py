@@ -13,13 +13,13 @@ from typing import Any, Callable
 import pytest
 
 from conftest import COARSE, REPO, Api, WorkerProcess, make_settings, settings_env, wait_for
+from solver.pipeline import STAGES
 from worker.config import Settings
 from worker.queue import enqueue, make_celery
 
 FINISHED = ("succeeded", "failed", "cancelled")
 JOB_TIMEOUT_S = 900.0
 """Longest wait for one coarse simulation on a loaded 2-core machine."""
-STAGES = ("mesh", "grip", "linearise", "harmonic", "post")
 
 
 def finished(job: dict[str, Any]) -> bool:
@@ -126,3 +126,29 @@ def test_worker_refuses_a_visibility_timeout_not_above_the_hard_limit(tmp_path: 
     assert proc.returncode == 2, proc.stderr
     assert "Traceback" not in proc.stderr
     assert "HAVSIM_VISIBILITY_TIMEOUT_S (600.0) must exceed HAVSIM_HARD_TIME_LIMIT_S (600.0)" in proc.stderr
+
+
+_FOURTH_RETRY = """
+from celery.exceptions import Retry
+from worker.celery_app import app
+from worker.queue import TASK_NAME
+
+task = app.tasks[TASK_NAME]
+task.push_request(id="job-1", args=["job-1"], retries=3, called_directly=False)
+try:
+    task.retry(countdown=60)
+except Retry:
+    print("retried")
+"""
+
+
+def test_a_fourth_retry_is_sent(tmp_path: Path) -> None:
+    """Celery's default limit of 3 retries made the 4th raise MaxRetriesExceededError: with
+    HAVSIM_MAX_ATTEMPTS above 4, or a store that did not answer for a few deliveries when taking
+    the lease, the message was dropped and the job sat queued until the reaper's resend."""
+    settings = make_settings("sqlite", tmp_path, max_attempts=6)
+    env = {**os.environ, **settings_env(settings), "PYTHONPATH": str(REPO)}
+    proc = subprocess.run([sys.executable, "-c", _FOURTH_RETRY], cwd=REPO, env=env, capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 0 and proc.stdout.strip() == "retried", proc.stderr[-2000:]
+    assert len(list((settings.broker_dir / "queue").glob("*.msg"))) == 1

@@ -3,15 +3,19 @@ ends), without running the solver."""
 
 from __future__ import annotations
 
+import importlib.abc
 import logging
 import sqlite3
+import sys
 import time
 from types import SimpleNamespace
 from typing import Any, Callable
 
 import pytest
 import redis
+from celery.exceptions import SoftTimeLimitExceeded
 
+import solver
 import solver.pipeline
 from solver.errors import Cancelled
 from test_store import new_job
@@ -106,6 +110,26 @@ def failing_renewals(monkeypatch: pytest.MonkeyPatch, store: Store, failing: set
 def fake_pipeline(monkeypatch: pytest.MonkeyPatch, run: Callable[[Any, Any], Any]) -> None:
     """``solver.pipeline.run`` replaced: the runner's handling is under test, not the solver."""
     monkeypatch.setattr(solver.pipeline, "run", run)
+
+
+def test_a_store_blip_when_the_lease_is_taken_retries_the_task(store: Store, settings: Settings,
+                                                               monkeypatch: pytest.MonkeyPatch) -> None:
+    """The task raised, Celery acked its message, and the job sat queued until the reaper's
+    resend (``HAVSIM_QUEUED_RESEND_S``, 30 minutes by default)."""
+    job = new_job()
+    store.insert([job])
+
+    def locked(*args: Any) -> None:
+        raise sqlite3.OperationalError("database is locked")
+
+    with monkeypatch.context() as blip:
+        blip.setattr(store, "acquire", locked)
+        assert run_job(job.id, settings, store) == settings.retry_backoff_s
+    assert store.get(job.id).status == "queued"
+    fake_pipeline(monkeypatch, lambda request, progress: SimpleNamespace(
+        result=SimpleNamespace(model_dump_json=lambda: "{}"), artifacts={}))
+    assert run_job(job.id, settings, store) is None
+    assert (store.get(job.id).status, store.get(job.id).attempts) == ("succeeded", 1)
 
 
 def test_a_failed_progress_write_does_not_stop_the_run(store: Store, monkeypatch: pytest.MonkeyPatch,
@@ -204,3 +228,33 @@ def test_a_stored_request_that_no_longer_validates_fails_as_invalid_request(stor
     assert run_job(job.id, settings, store) is None
     done = store.get(job.id)
     assert (done.status, done.error["type"], done.error["stage"]) == ("failed", "invalid-request", "validate")
+
+
+class _ImportInterrupted(importlib.abc.MetaPathFinder):
+    """An import of ``solver.pipeline`` that ``raising`` interrupts (a soft time limit, say)."""
+
+    def __init__(self, raising: BaseException) -> None:
+        self.raising = raising
+
+    def find_spec(self, name: str, path: Any, target: Any = None) -> None:
+        if name == "solver.pipeline":
+            raise self.raising
+
+
+@pytest.mark.parametrize("raising,kind", [(SoftTimeLimitExceeded(), "time-limit-exceeded"),
+                                          (ImportError("libGLU.so.1: not found"), "internal-error")],
+                         ids=["soft-time-limit", "import-error"])
+def test_an_error_while_the_solver_is_imported_ends_the_attempt(store: Store, settings: Settings,
+                                                                monkeypatch: pytest.MonkeyPatch,
+                                                                raising: BaseException, kind: str) -> None:
+    """A pool process imports the solver at its first job, inside the time limits. A soft limit
+    that fired there (a 2 s limit on a loaded machine) escaped the runner: the job stayed
+    running until its lease expired, then the reaper ran it again (attempt 2)."""
+    job = new_job()
+    store.insert([job])
+    monkeypatch.delitem(sys.modules, "solver.pipeline")
+    monkeypatch.delattr(solver, "pipeline")
+    monkeypatch.setattr(sys, "meta_path", [_ImportInterrupted(raising), *sys.meta_path])
+    assert run_job(job.id, settings, store) is None
+    done = store.get(job.id)
+    assert (done.status, done.attempts, done.error["type"], done.lease_owner) == ("failed", 1, kind, None)

@@ -34,11 +34,14 @@ def make_worker_app(settings: Settings) -> Celery:
     """The Celery app with the simulate task and the reaper bootstep."""
     app = make_celery(settings)
 
-    @app.task(name=TASK_NAME, bind=True, acks_late=True, ignore_result=True)
+    @app.task(name=TASK_NAME, bind=True, acks_late=True, ignore_result=True, max_retries=None)
     def simulate(self: Any, job_id: str) -> None:
+        """Run the job; retry when the runner asks to. The store's attempt budget bounds the
+        retries, not Celery (whose default of 3 made a 4th retry raise and drop the message,
+        leaving the job queued until the reaper's resend)."""
         countdown = run_job(job_id, settings, process_store(settings))
         if countdown is not None:
-            raise self.retry(countdown=countdown, max_retries=None)
+            raise self.retry(countdown=countdown)
 
     class ReaperStep(bootsteps.StartStopStep):
         """Runs ``Reaper.tick`` at worker start and every ``reaper_interval_s``."""

@@ -15,7 +15,10 @@ still holds the lease, and the next write reads the cancel flag. Outcomes:
   (``cancelled`` instead if its cancel was requested meanwhile);
 - any other exception is a defect that a rerun would repeat -> ``failed`` with an
   ``internal-error`` problem naming the exception and the stage (never retried);
-- lease lost (the reaper gave the job to another worker) -> nothing is written.
+- lease lost (the reaper gave the job to another worker) -> nothing is written;
+- the store failing to answer when the lease is taken -> the job stays queued and the caller
+  retries after ``HAVSIM_RETRY_BACKOFF_S`` (the reaper would resend it only after
+  ``HAVSIM_QUEUED_RESEND_S``).
 """
 
 from __future__ import annotations
@@ -114,7 +117,12 @@ def worker_identity() -> str:
 def run_job(job_id: str, settings: Settings, store: Store) -> float | None:
     """Run a job to its end; returns a retry countdown (seconds) after an infrastructure error."""
     owner = worker_identity()
-    job = store.acquire(job_id, owner, time.time(), settings.lease_s)
+    try:
+        job = store.acquire(job_id, owner, time.time(), settings.lease_s)
+    except TRANSIENT:  # the job stays queued: without a retry only the reaper's resend would run it
+        log.warning("job %s: the store did not answer when taking the lease; retrying in %g s", job_id,
+                    settings.retry_backoff_s, exc_info=True)
+        return settings.retry_backoff_s
     if job is None:
         log.info("job %s is not queued (duplicate delivery or cancelled); nothing to do", job_id)
         return None
@@ -127,20 +135,34 @@ def run_job(job_id: str, settings: Settings, store: Store) -> float | None:
         keeper.stop()
 
 
-def _run_leased(job: JobRecord, owner: str, settings: Settings, store: Store,
-                progress: ProgressReporter) -> float | None:
+class _StoredRequestInvalid(Exception):
+    """The stored request does not validate under this version (an earlier one stored it)."""
+
+
+def _solve(job: JobRecord, progress: ProgressReporter) -> tuple[str, dict[str, bytes]]:
+    """The result document and artifacts of the job's request.
+
+    The solver is imported here, in the pool process (the worker's main process stays free of
+    it), so the first job of a process spends the import inside its time limits: a limit that
+    fires there must end the job as any other attempt's end does, not leave it running."""
     from solver import pipeline
     from solver.request import SimulationRequest
 
     try:
         request = SimulationRequest.model_validate(job.request)
-    except ValidationError as exc:   # stored under an earlier version whose request it was
-        store.fail(job.id, owner, time.time(), _problem("invalid-request", "validate", str(exc)))
-        return None
+    except ValidationError as exc:
+        raise _StoredRequestInvalid(str(exc)) from None
+    outcome = pipeline.run(request, progress)
+    return outcome.result.model_dump_json(), dict(outcome.artifacts)
+
+
+def _run_leased(job: JobRecord, owner: str, settings: Settings, store: Store,
+                progress: ProgressReporter) -> float | None:
     try:
-        outcome = pipeline.run(request, progress)
-        document = outcome.result.model_dump_json()
-        store.complete(job.id, owner, time.time(), document, dict(outcome.artifacts))
+        document, artifacts = _solve(job, progress)
+        store.complete(job.id, owner, time.time(), document, artifacts)
+    except _StoredRequestInvalid as exc:
+        store.fail(job.id, owner, time.time(), _problem("invalid-request", "validate", str(exc)))
     except Cancelled as exc:
         if not progress.lease_lost:
             store.mark_cancelled(job.id, owner, time.time(), exc.stage)

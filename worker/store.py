@@ -291,17 +291,22 @@ class Store(ABC):
                         time_limit_s: float | None = None) -> JobRecord | None:
         """The reaper's transition: a running job whose lease expired (its worker died). An
         attempt that had run ``time_limit_s`` (the hard limit, at which Celery kills the process
-        that ignored the soft one) fails ``time-limit-exceeded``: a rerun would take as long."""
+        that ignored the soft one) fails ``time-limit-exceeded``: a rerun would take as long.
+
+        How long an attempt ran is measured to its lease's expiry, not to ``now``: its worker
+        renewed the lease while alive, and a job whose workers were all down for longer than
+        the limit was not running all that time (one killed less than a lease before the limit
+        counts as having reached it)."""
 
         def change(j: JobRecord) -> JobRecord | None:
             if j.status != "running" or (j.lease_expires_at or 0.0) >= now:
                 return None
-            ran = now - (j.attempt_started_at or now)
+            ran = (j.lease_expires_at or now) - (j.attempt_started_at or now)
             if time_limit_s is not None and ran >= time_limit_s and not j.cancel_requested:
                 return j.model_copy(update={**_finished(now), "status": "failed", "error": {
                     "type": "time-limit-exceeded", "stage": j.stage or "unknown",
-                    "message": f"attempt {j.attempts} ran {ran:.0f} s, past the hard time limit of "
-                               f"{time_limit_s:g} s, and was stopped"}})
+                    "message": f"attempt {j.attempts} held its lease for {ran:.0f} s, past the hard time "
+                               f"limit of {time_limit_s:g} s, and was stopped"}})
             lost = {"type": "worker-lost", "stage": j.stage or "unknown",
                     "message": f"the worker running attempt {j.attempts} stopped renewing its lease"}
             return _requeue_or_fail(j, now, lost, max_attempts)
