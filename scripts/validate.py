@@ -361,7 +361,8 @@ def write_report(args, names, sets, pressures, grips, spectra, resonance, sens, 
         L.append(f"| {label} | {' / '.join(f'{v:+.1f}' for v in dp)} | {' / '.join(f'{v:+.1f}' for v in df)} |")
     if convergence:
         L += ["", f"## Mesh convergence (30 N, `{default_set}`)", "",
-              "Peak: the largest pressure at a point (`max_pressure_kpa`); sensor: the largest mean over a "
+              "Peak: the largest face pressure (`max_pressure_kpa`; the pressure is constant over each skin "
+              "face); sensor: the largest mean over a "
               "disc of the request's `pressure_sensor_diameter_mm` (`sensor_peak_pressure_kpa`, docs/grip.md).", "",
               "| mesh | nodes | dofs | peak I / M / R / L, kPa | sensor I / M / R / L, kPa | principal resonance "
               + " / ".join(ARM_POINTS) + ", Hz | grip s | harmonic s |", "|---|---|---|---|---|---|---|---|"]

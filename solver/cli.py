@@ -158,7 +158,7 @@ def _export_vtu(args: argparse.Namespace) -> int:
 
     request = _load(SimulationRequest, args.request, "request")
     _check_writable(args.output)
-    _write(args.output, pipeline.run(request, _progress()).artifacts["model.vtu"])
+    _write(args.output, pipeline.gripped_vtu(request, _progress()))
     print(f"VTU written to {args.output}", file=sys.stderr)
     return 0
 

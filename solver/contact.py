@@ -428,7 +428,11 @@ class CylinderContact:
 
     def pressure_map(self, result: ContactResult, n_theta: int, n_y: int,
                      statistic: str = "mean") -> tuple[NDArray, NDArray, NDArray]:
-        """Pressure on the unrolled handle surface, as a pressure mat on the handle would read.
+        """Pressure on the unrolled handle surface: per cell, the mean over the part of it that
+        skin in contact covers (``"mean"``), not the force over the whole cell that a pressure mat
+        reads, so a cell the patch's edge crosses reads the pressure under the skin and the map
+        integrates to more than the contact force (coarse 30 N grip, 72 x 60 cells: 68.7 N against
+        45.9 N on all groups; docs/contact.md).
 
         ``theta`` (degrees, cell centres over [-180, 180)) is measured about the axis from ``e1``
         towards ``e2`` (``handle_frame``: from +x towards +z for the default handle along +y);

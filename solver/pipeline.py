@@ -88,6 +88,15 @@ def run(request: SimulationRequest, progress: Progress | None = None,
     return Outcome(result, {"model.vtu": vtu})
 
 
+def gripped_vtu(request: SimulationRequest, progress: Progress | None = None) -> bytes:
+    """The ``model.vtu`` artifact of ``run`` from the grip alone: the harmonic step a request may
+    also ask for adds nothing to it, so it is not run (its time and its failures are not the
+    VTU's)."""
+    stage = _Run(progress or _noop)
+    system, state = _grip(request, stage)
+    return stage("export", lambda: model_vtu(system, state))
+
+
 def joint_moments(grip: GripResult) -> dict[str, float]:
     """Flexion moment per finger joint name (``index_dip`` ...) from a grip result."""
     return {f"{f}_{j}": getattr(grip.fingers[f].joint_moments_n_m, j) for f in FINGERS for j in ("dip", "pip", "mcp")}

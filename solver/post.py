@@ -59,7 +59,8 @@ def grip_result(system: HandArmSystem, state: GripState, request: SimulationRequ
 
 
 def model_vtu(system: HandArmSystem, state: GripState) -> bytes:
-    """The gripped model for ParaView: displacement, contact pressure and log strain fields."""
+    """The gripped model for ParaView: displacement (m), nodal contact pressure (kPa), the peak
+    absolute principal log strain per tetrahedron and its region (docs/calculix.md, VTU)."""
     mesh = system.mesh
     return write_vtu(mesh, state.u,
                      point_data={"contact_pressure_kpa": system.contact.nodal_pressure(state.contact) / 1e3},

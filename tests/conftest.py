@@ -7,7 +7,7 @@ the test process and is called over HTTP with httpx; workers are ``havsim worker
 in their own process group, so a test can SIGKILL a whole worker (main process and pool).
 
 One solver fixture: ``coarse_grip_30n``, the coarse 30 N grip with the default set, solved once
-per session for the modules that read it (grip, harmonic).
+per session for the modules that read it (grip, harmonic, cli).
 
 Background work: a test module that defines ``start_in_background(workdir)`` and names the
 fixture that takes its outcome in ``BACKGROUND_FIXTURE`` has it started in a thread as soon as

@@ -8,9 +8,12 @@ import codecs
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+from solver import pipeline
 from solver.cli import BAD_INPUT, EXAMPLE, main
+from solver.export.vtu import read_vtu
 from solver.request import SimulationRequest
 
 
@@ -84,3 +87,24 @@ def test_a_deck_takes_moments_only_from_a_result_of_the_same_model(tmp_path: Pat
         assert f"another model: {named}" in capsys.readouterr().err
     assert main(["export-inp", request, "-o", str(deck), "--result", request]) == BAD_INPUT
     assert "invalid result" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_export_vtu_takes_the_grip_alone(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                          coarse_grip_30n) -> None:
+    """``export-vtu`` of a request that also asks for the harmonic step writes the gripped model
+    without the sweep (it ran the whole pipeline, so the sweep's time and failures were the
+    VTU's); the grip is the session's coarse 30 N one."""
+    request, system, state = coarse_grip_30n
+
+    def no_sweep(*args, **kwargs):
+        raise AssertionError("export-vtu ran the harmonic step")
+
+    monkeypatch.setattr(pipeline, "_grip", lambda req, stage, settings=None: (system, state))
+    monkeypatch.setattr(pipeline, "harmonic_result", no_sweep)
+    out = tmp_path / "m.vtu"
+    assert main(["export-vtu", _file(tmp_path, "r.json", request.model_dump_json().encode()), "-o", str(out)]) == 0
+    vtu = read_vtu(out.read_bytes())
+    np.testing.assert_array_equal(vtu.point_data["displacement"], state.u)
+    np.testing.assert_array_equal(vtu.point_data["contact_pressure_kpa"],
+                                  system.contact.nodal_pressure(state.contact) / 1e3)

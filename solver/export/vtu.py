@@ -52,7 +52,8 @@ def write_vtu(mesh: HandArmMesh, displacement_m: NDArray[np.float64],
 
     ``displacement_m`` (n, 3) nodal displacement (m); ``point_data`` name -> (n, ...) nodal fields
     (e.g. ``contact_pressure_kpa`` (n,)); ``cell_data`` name -> (m, ...) per tetrahedron (e.g.
-    ``log_strain`` (m, 3, 3), flattened to 9 components) or (s, ...) per skin triangle.
+    ``log_strain`` (m,); a tensor field (m, 3, 3) is flattened to 9 components) or (s, ...) per
+    skin triangle.
     """
     n, m, s = len(mesh.nodes), len(mesh.tets), len(mesh.skin_tris)
     disp = np.asarray(displacement_m, dtype=float)
