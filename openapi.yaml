@@ -1679,7 +1679,7 @@ components:
             type: array
           type: object
           title: Excitation M S2
-        points:
+        response_m_s2:
           additionalProperties:
             additionalProperties:
               items:
@@ -1687,14 +1687,14 @@ components:
               type: array
             type: object
           type: object
-          title: Points
-          description: point -> x, y, z, rss acceleration m/s^2
+          title: Response M S2
+          description: 'Acceleration amplitude at each output point, m/s^2: point -> x, y, z, rss'
       additionalProperties: false
       type: object
       required:
       - frequencies_hz
       - excitation_m_s2
-      - points
+      - response_m_s2
       title: MeasuredResponse
       description: Response to a measured handle spectrum (in model axes, Eq. (4)), per point.
     MeasuredSpectrum:
@@ -1987,6 +1987,8 @@ components:
         element_count:
           type: integer
           title: Element Count
+          description: Quadratic tetrahedra of the soft tissue (the skin's triangles, which the VTU and
+            the deck also hold, not counted)
         dof_count:
           type: integer
           title: Dof Count
@@ -2106,6 +2108,7 @@ components:
         residual_norm:
           type: number
           title: Residual Norm
+          description: 'Largest residual entry at the accepted state: N on force dofs, N m on bone rotations'
         cutbacks:
           type: integer
           title: Cutbacks

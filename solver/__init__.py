@@ -4,4 +4,4 @@ Pure numerics: imports nothing of the web service or the queue. The one way thro
 ``solver.pipeline.run(request) -> SimulationResult``.
 """
 
-MODEL_VERSION = "0.6.0"
+MODEL_VERSION = "0.6.1"

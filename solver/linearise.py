@@ -202,7 +202,7 @@ def harmonic_result(system: HandArmSystem, state: GripState, spec: Harmonic,
         measured = MeasuredResponse(
             frequencies_hz=list(ms.frequencies_hz),
             excitation_m_s2={a: exc[:, i].tolist() for i, a in enumerate("xyz")},
-            points={name: {**{a: resp[:, k, i].tolist() for i, a in enumerate("xyz")}, "rss": resp_rss[:, k].tolist()}
+            response_m_s2={name: {**{a: resp[:, k, i].tolist() for i, a in enumerate("xyz")}, "rss": resp_rss[:, k].tolist()}
                     for k, name in enumerate(spec.output_points)})
     accuracy = SweepAccuracy(method=sweep.method, basis_size=sweep.basis_size,
                              check_frequencies_hz=list(sweep.check_frequencies_hz),

@@ -49,7 +49,8 @@ class PressureMap(_Doc):
 class StepLog(_Doc):
     load_factor: float
     iterations: int = Field(description="Newton iterations of the step's accepted attempt")
-    residual_norm: float
+    residual_norm: float = Field(description="Largest residual entry at the accepted state: N on force dofs, "
+                                 "N m on bone rotations")
     cutbacks: int = 0
 
 
@@ -95,7 +96,8 @@ class MeasuredResponse(_Doc):
 
     frequencies_hz: list[float]
     excitation_m_s2: dict[str, list[float]]
-    points: dict[str, dict[str, list[float]]] = Field(description="point -> x, y, z, rss acceleration m/s^2")
+    response_m_s2: dict[str, dict[str, list[float]]] = Field(
+        description="Acceleration amplitude at each output point, m/s^2: point -> x, y, z, rss")
 
 
 class SweepAccuracy(_Doc):
@@ -122,7 +124,8 @@ class Provenance(_Doc):
     parameters: dict[str, float]
     mesh_resolution: str
     node_count: int
-    element_count: int
+    element_count: int = Field(description="Quadratic tetrahedra of the soft tissue (the skin's triangles, "
+                               "which the VTU and the deck also hold, not counted)")
     dof_count: int
     timings_s: dict[str, float]
 

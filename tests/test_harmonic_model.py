@@ -159,14 +159,14 @@ def test_measured_spectrum_with_table3_angles_end_to_end(model):
     out = harmonic_result(system, state, spec)
     m = out.measured
     R = excitation.euler_rotation(angles["alpha"], angles["beta"], angles["gamma"])
-    assert m is not None and set(m.points) == {"wrist", "hand_dorsum"}
+    assert m is not None and set(m.response_m_s2) == {"wrist", "hand_dorsum"}
     # the excitation in model axes keeps the sensor's total magnitude (a rotation)
     sensor = np.array([[0.5, 0.3, 0.4], [2.0, 1.5, 2.5], [0.8, 0.6, 1.0]])
     model_axes = np.column_stack([m.excitation_m_s2[a] for a in "xyz"])
     np.testing.assert_allclose(np.linalg.norm(model_axes, axis=1), np.linalg.norm(sensor, axis=1), rtol=1e-9)
     assert not np.allclose(model_axes, sensor)
     assert np.allclose(R @ R.T, np.eye(3))
-    for p in m.points.values():
+    for p in m.response_m_s2.values():
         assert all(v >= 0 for v in p["rss"])
 
 
@@ -182,5 +182,5 @@ def test_measured_response_does_not_depend_on_how_finely_the_band_is_swept(model
         spec = Harmonic.model_validate({"frequencies_hz": grid, "output_points": ["forearm", "wrist"],
                                         "measured_spectrum": spectrum})
         measured = harmonic_result(system, state, spec).measured
-        responses.append(np.array([[measured.points[p][a] for a in ("x", "y", "z", "rss")] for p in ("forearm", "wrist")]))
+        responses.append(np.array([[measured.response_m_s2[p][a] for a in ("x", "y", "z", "rss")] for p in ("forearm", "wrist")]))
     np.testing.assert_allclose(responses[0], responses[1], rtol=0.01)

@@ -39,11 +39,16 @@ def test_table4_rows_and_held_out_row():
 
 def test_a_stored_result_is_reused_only_for_the_same_request_and_mesh():
     """``--reuse`` keeps the report's coarse probe for its own request on this machine's mesh,
-    and recomputes it for another request, another parameter-set version or another mesh."""
-    stored = validate.SimulationResult.model_validate_json(
+    and recomputes it for another request, another model version, another parameter-set version
+    or another mesh. (The probe is read as if this model version had made it.)"""
+    probe = validate.SimulationResult.model_validate_json(
         (validate.OUT / "results" / f"probe-{validate.parameters.DEFAULT_SET}-coarse-30N.json").read_text())
+    stored = probe.model_copy(update={"provenance": probe.provenance.model_copy(
+        update={"model_version": validate.MODEL_VERSION})})
     request = stored.request
     assert validate._still_valid(stored, request)
+    older = stored.provenance.model_copy(update={"model_version": "0.0.1"})
+    assert not validate._still_valid(stored.model_copy(update={"provenance": older}), request)
     assert not validate._still_valid(stored, request.model_copy(update={"grip_force_n": 31.0}))
     other_version = stored.provenance.model_copy(update={"parameter_set_version": "0"})
     assert not validate._still_valid(stored.model_copy(update={"provenance": other_version}), request)
