@@ -302,12 +302,12 @@ def test_solid_mass_matrix() -> None:
         e[:, c] = 1
         assert e.ravel() @ mass @ e.ravel() == pytest.approx(expected, rel=1e-12)
     assert abs(mass - mass.T).max() == 0.0
-    # Second moment int rho x^2 dV over the cube is exact with the 14-point rule.
-    xs = nodes[:, 0]
+    # The quadratic field x^2, which the affine tetra10 carry exactly: e.M.e = int rho x^4 dV =
+    # rho L^7 / 5 over the cube, a degree-4 integrand that needs a rule of degree >= 4.
     e = np.zeros((len(nodes), 3))
-    e[:, 0] = xs
+    e[:, 0] = nodes[:, 0] ** 2
     one = solid.mass_matrix([1000.0, 1000.0])
-    assert e.ravel() @ one @ e.ravel() == pytest.approx(1000.0 * 0.1 ** 5 / 3, rel=1e-12)
+    assert e.ravel() @ one @ e.ravel() == pytest.approx(1000.0 * 0.1 ** 7 / 5, rel=1e-12)
 
 
 # ---------------------------------------------------------------- membrane
@@ -361,7 +361,8 @@ def test_membrane_rigid_motion_and_tangent() -> None:
 
 def test_membrane_mass() -> None:
     """rho t A per direction; the quarter cylinder's area is (pi/2) R L to the O(h^4) of the
-    quadratic geometry."""
+    quadratic geometry. On a flat 2 x 1 m sheet the quadratic field x^2 gives e.M.e =
+    rho t int x^4 dA = rho t 2^5 / 5, a degree-4 integrand that needs a rule of degree >= 4."""
     nodes, tris = curved_sheet()
     mass = MembraneAssembler(nodes, tris, SKIN).mass_matrix(1100.0)
     e = np.zeros((len(nodes), 3))
@@ -369,6 +370,11 @@ def test_membrane_mass() -> None:
     area = np.pi / 2 * 0.05 * 0.08
     assert e.ravel() @ mass @ e.ravel() == pytest.approx(1100.0 * SKIN.thickness_m * area,
                                                          rel=2e-4)
+    nodes, tris = sheet_tri6(4, 3, 2.0, 1.0, jitter=0.2)
+    e = np.zeros((len(nodes), 3))
+    e[:, 2] = nodes[:, 0] ** 2
+    flat = MembraneAssembler(nodes, tris, SKIN).mass_matrix(1100.0)
+    assert e.ravel() @ flat @ e.ravel() == pytest.approx(1100.0 * SKIN.thickness_m * 2.0 ** 5 / 5, rel=1e-12)
 
 
 # ---------------------------------------------------------------- locking (Lame sphere)
@@ -501,7 +507,7 @@ def test_mean_dilatation_removes_the_volumetric_stiffening_of_a_confined_layer()
     """The plain displacement element is too stiff on a coarse mesh of a confined, nearly
     incompressible layer (like a finger pad between bone and handle) and converges from above;
     the mean-dilatation element converges from below to the same limit and is already close
-    on the coarsest mesh (docs/elements.md: +15 % against -3 % at one element per half thickness)."""
+    on the coarsest mesh (docs/elements.md: +15 % against -2.5 % at one element per half thickness)."""
     plain = [bonded_layer_modulus(n, False) for n in (2, 4, 8)]
     mixed = [bonded_layer_modulus(n, True) for n in (2, 4, 8)]
     assert plain[0] > plain[1] > plain[2] > mixed[2] > mixed[1] > mixed[0]

@@ -167,10 +167,10 @@ def test_sensor_peak_is_the_disc_mean_of_the_closed_form_field(diameter: float) 
     6.2 mm): the sensor peak is the mean of the exact field over the disc centred on the line
     x = 0 (closed form by chords), within 0.5 %: the field is constant per face and the disc is
     sampled about a quarter of its radius apart, so which samples fall inside its edge moves
-    with the last bits of rounding. Measured 2026-12-20 (AMD EPYC): -0.05 / -0.17 / -0.32 /
-    -0.32 % for the four diameters, up to -0.36 % with a diameter 1e-9 larger or smaller; on
-    the machine of session 10 the 10 mm disc was within the 0.3 % this test then asked. A
-    second group far off the handle reads 0."""
+    with the last bits of rounding. Measured on AMD EPYC: -0.05 / -0.17 / -0.32 / -0.32 % for
+    the four diameters (2026-12-20), -0.05 / -0.17 / -0.28 / -0.31 % (2026-12-21), up to -0.36 %
+    with a diameter 1e-9 larger or smaller; on the machine of session 10 the 10 mm disc was
+    within the 0.3 % this test then asked. A second group far off the handle reads 0."""
     d, eps = 1e-3, 3e8
     h = R - d
     xs = np.concatenate([-np.geomspace(0.012, 5e-4, 13), [0.0], np.linspace(1e-3, 0.024, 24)])

@@ -92,6 +92,19 @@ def test_measured_spectrum_end_to_end_with_steering_wheel_angles():
     assert np.linalg.norm(excitation[2] - [ax[2], ay[2], az[2]]) > 1.0   # the rotation did mix the axes
 
 
+def test_measured_response_sums_cross_axis_terms_in_phase():
+    """Sensor axes = model axes, a = (1, 1, 5), H with cross-axis terms: H_xx = 3, H_xy = 4
+    (x response to x and y excitation), H_zy = 2i. By hand (``measured_response``'s docstring,
+    one in-phase vector a): |A_x| = |3 + 4| = 7, |A_y| = 0, |A_z| = |2i| = 2, rss = sqrt(53);
+    an uncorrelated sum would give |A_x| = 5, rss = sqrt(29)."""
+    H = np.zeros((1, 1, 3, 3), dtype=complex)
+    H[0, 0, 0, 0], H[0, 0, 0, 1], H[0, 0, 2, 1] = 3.0, 4.0, 2j
+    spectrum = MeasuredSpectrum(frequencies_hz=[50.0], x_m_s2=[1.0], y_m_s2=[1.0], z_m_s2=[5.0])
+    _, response, rss = measured_response(H, spectrum)
+    assert np.allclose(response[0, 0], [7.0, 0.0, 2.0], rtol=1e-14, atol=1e-14)
+    assert rss[0, 0] == pytest.approx(np.sqrt(53.0), rel=1e-14)
+
+
 def test_measured_response_needs_the_transfer_at_the_spectrums_frequencies():
     spectrum = MeasuredSpectrum(frequencies_hz=[5.0, 600.0], x_m_s2=[1, 1], y_m_s2=[1, 1], z_m_s2=[1, 1])
     with pytest.raises(InvalidModelError):

@@ -14,6 +14,7 @@ import math
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from solver.errors import InvalidModelError
 from solver.exposure import ExposureRequest, assess, weighted_response
@@ -116,6 +117,17 @@ def test_assessment_bands() -> None:
     assert assess(_day(_line_task("t", 5.1, 8.0))).assessment == "above limit value"
 
 
+@pytest.mark.parametrize("x_m_s2, a8", [(2.790785328420865, 2.5), (5.58157065684173, 5.0)])
+def test_a8_exactly_on_a_threshold_is_at_the_action_value_not_above_the_limit(x_m_s2: float, a8: float) -> None:
+    """Directive 2002/44/EC Art. 3(1) and 5: A(8) = 2.5 m/s^2 reaches the action value, A(8) =
+    5 m/s^2 does not exceed the limit value (workers may not be exposed *above* it). The 16 Hz
+    band values (8 h) were chosen so that A(8) comes out exactly on the threshold (asserted)."""
+    result = assess(ExposureRequest.model_validate({"tasks": [{"name": "t", "duration_h": 8.0, "third_octave": {
+        "band_centres_hz": [16], "x_m_s2": [x_m_s2], "y_m_s2": [0], "z_m_s2": [0]}}]}))
+    assert result.a8_m_s2 == a8
+    assert result.assessment == "at or above action value"
+
+
 def test_labels_say_iso_5349() -> None:
     result = assess(_day(_line_task("t", 3.0, 1.0)))
     assert "ISO 5349-1" in result.standard
@@ -173,12 +185,23 @@ def test_rotation_moves_axes_keeps_total_value() -> None:
     assert rotated.a_hv_m_s2 == pytest.approx(plain.a_hv_m_s2, rel=1e-9)
 
 
-def test_rotated_spectrum_keeps_total_value() -> None:
-    task = _line_task("t", 4.0, 1.0, (0.1, 0.3, 0.6))
-    turned = dict(task, sensor_euler_deg={"alpha": 33, "beta": -70, "gamma": 12})
+@pytest.mark.parametrize("kind", ["spectrum", "third_octave"])
+def test_rotated_spectrum_turns_axis_powers_and_keeps_total_value(kind: str) -> None:
+    """Values without phase, sensor axes (1, 2, 3) m/s^2 at 100 Hz (a line, or the 100 Hz band)
+    turned by Eq. (4): for uncorrelated axes the handle-axis powers are a_hw,i^2 =
+    sum_j R_ij^2 a_hw,j^2 with R = Rx Ry Rz (built here by scipy as intrinsic x-y'-z''), so each
+    axis takes its share and a_hv and A(8) stay unchanged."""
+    angles = (33.0, -70.0, 12.0)
+    values = {"x_m_s2": [1.0], "y_m_s2": [2.0], "z_m_s2": [3.0]}
+    task = {"name": "t", "duration_h": 1.0, kind: {
+        ("frequencies_hz" if kind == "spectrum" else "band_centres_hz"): [LINE_HZ], **values}}
+    turned = dict(task, sensor_euler_deg=dict(zip(("alpha", "beta", "gamma"), angles)))
     plain, rotated = assess(_day(task)), assess(_day(turned))
+    r = Rotation.from_euler("XYZ", angles, degrees=True).as_matrix()
+    sensor = np.array([getattr(plain.tasks[0], f"a_hw{a}_m_s2") for a in "xyz"])
+    handle = [getattr(rotated.tasks[0], f"a_hw{a}_m_s2") for a in "xyz"]
+    assert handle == pytest.approx(np.sqrt(r ** 2 @ sensor ** 2), rel=1e-12)
     assert rotated.a8_m_s2 == pytest.approx(plain.a8_m_s2, rel=1e-12)
-    assert rotated.tasks[0].a_hwx_m_s2 != pytest.approx(plain.tasks[0].a_hwx_m_s2, rel=1e-3)
     assert any("uncorrelated" in n for n in rotated.notes)
 
 

@@ -32,6 +32,24 @@ def test_examples_run(example: Path, tmp_path: Path) -> None:
     assert {r[0] for r in rows[1:]} == {t.name for t in result.tasks}
 
 
+def test_band_csv_carries_the_band_table(tmp_path: Path) -> None:
+    """Band values x = 2 and 10 m/s^2 in the 16 and 125 Hz bands, z = 1 m/s^2 at 125 Hz: the CSV
+    rows give the bands, the ISO 8041-1 Table B.6 factors (0.8958, 0.1270, to their 4 digits),
+    the unweighted values and the weighted ones (factor times value) to the 6 digits written."""
+    band = {"band_centres_hz": [16, 125], "x_m_s2": [2.0, 10.0], "y_m_s2": [0, 0], "z_m_s2": [0, 1.0]}
+    request = _write(tmp_path, {"tasks": [{"name": "grinder", "duration_h": 2, "third_octave": band}]})
+    table = tmp_path / "bands.csv"
+    assert main([str(request), "-o", str(tmp_path / "r.json"), "--csv", str(table)]) == 0
+    rows = list(csv.DictReader(io.StringIO(table.read_text())))
+    column = {c: [float(r[c]) for r in rows] for c in CSV_COLUMNS[1:]}
+    assert [r["task"] for r in rows] == ["grinder", "grinder"] and column["nominal_hz"] == [16.0, 125.0]
+    assert column["wh_factor"] == pytest.approx([0.8958, 0.1270], abs=5e-5)
+    assert column["unweighted_x_m_s2"] == [2.0, 10.0] and column["unweighted_z_m_s2"] == [0.0, 1.0]
+    wh = column["wh_factor"]
+    assert column["weighted_x_m_s2"] == pytest.approx([2.0 * wh[0], 10.0 * wh[1]], rel=1e-5)
+    assert column["weighted_z_m_s2"] == pytest.approx([0.0, wh[1]], rel=1e-5)
+
+
 def test_forestry_day_from_annex_e(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """ISO 5349-2 E.3 a_hv values given as one 100 Hz line each (|Wh| = 0.1602 at 10^2 Hz)."""
     tasks = [{"name": n, "duration_h": h, "spectrum": {

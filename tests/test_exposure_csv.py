@@ -282,7 +282,6 @@ def test_fast_json_falls_back_for_brackets_in_strings() -> None:
     assert assess(ExposureRequest.model_validate_json(_json(_tone()))).a8_m_s2 == plain
 
 
-
 def test_a_repeated_key_keeps_the_last_value_as_json_does() -> None:
     """simdjson's lookup finds a repeated key's first value; the reader must agree with
     json.loads and the model, which keep the last."""
@@ -321,8 +320,9 @@ def test_cli_reports_csv_errors_and_option_misuse(tmp_path: Path, capsys: pytest
 
 def test_example_file(tmp_path: Path) -> None:
     """examples/exposure-time-history.csv: 2.8 s at 4 kHz, 63 Hz tones of 6, 4, 5 m/s^2 plus
-    harmonics and noise; the CSV and its JSON equivalent agree, and the band table's 63 Hz band
-    holds the tones' weighted power sqrt(6^2 + 4^2 + 5^2) |Wh| / sqrt(2) within 5 %."""
+    harmonics and noise: read at its rate and length, and through the command line the band
+    table's 63 Hz band holds the tones' weighted power sqrt(6^2 + 4^2 + 5^2) |Wh| / sqrt(2)
+    within 5 %."""
     assert EXAMPLE.stat().st_size < 300_000
     history = read_time_history_csv(EXAMPLE.read_bytes())
     assert history.sampling_rate_hz == pytest.approx(4000.0, rel=1e-9)

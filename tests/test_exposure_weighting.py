@@ -98,7 +98,8 @@ def _steady_rms(y: np.ndarray, f_hz: np.ndarray, fs: float) -> np.ndarray:
 
 def test_filter_sinusoids_at_band_centres_10khz() -> None:
     """Sinusoids of amplitude 3 m/s^2 at the band centres 8-1000 Hz, fs = 10 kHz: the filtered
-    r.m.s. equals |Wh(f)| 3/sqrt(2) within 1 % (the issue's bound; the design reaches 1e-5)."""
+    r.m.s. equals |Wh(f)| 3/sqrt(2) within 1e-5 (the design's accuracy at this rate; the issue's
+    bound is 1 %)."""
     fs = 10_000.0
     f = bands.exact_centre_hz(np.arange(9, 31))
     t = np.arange(int(3 * fs)) / fs
@@ -146,8 +147,11 @@ def test_filter_white_noise_matches_frequency_path() -> None:
 # --- Parseval between the time and the frequency path ----------------------------------------
 
 
-def test_parseval_line_powers_sum_to_mean_square() -> None:
-    x = np.random.default_rng(2).standard_normal((3, 12_345)) + 0.3
+@pytest.mark.parametrize("n", [12_345, 12_346])
+def test_parseval_line_powers_sum_to_mean_square(n: int) -> None:
+    """Odd and even record lengths: the line powers sum to the mean square (Parseval); for an
+    even length the Nyquist line, like DC, is counted once."""
+    x = np.random.default_rng(2).standard_normal((3, n)) + 0.3
     f, p = bands.one_sided_power(x, 4000.0)
     assert np.allclose(p.sum(axis=1), np.mean(x**2, axis=1), rtol=1e-12)
 

@@ -275,11 +275,21 @@ def test_damping_matrix_acts_on_relative_spin_about_free_axes() -> None:
 
 
 def test_springs_from_parameters_and_invalid_input() -> None:
+    """wang2022 carries MODEL.md 3's table; with every group's values made distinct, each joint
+    kind takes its own group's (finger: dip, pip, mcp; thumb: thumb_ip, thumb_mcp, thumb_cmc)."""
     p = load_set("wang2022").parameters
-    kinds = ["dip", "pip", "mcp", "thumb_ip", "wrist", "elbow", "shoulder"]
+    kinds = ["dip", "pip", "mcp", "thumb_ip", "thumb_mcp", "thumb_cmc", "wrist", "elbow", "shoulder"]
     js = [Joint(k, k, "hinge", 0, 1, CENTRE, AXES) for k in kinds]
     got = [(s.stiffness_n_m_per_rad, s.damping_n_m_s_per_rad) for s in springs_from_parameters(js, p)]
-    assert got == [(0.025, 0.015)] * 4 + [(0.05, 0.02), (0.025, 0.015), (0.05, 0.02)]
+    assert got == [(0.025, 0.015)] * 6 + [(0.05, 0.02), (0.025, 0.015), (0.05, 0.02)]
+    values = {g: (0.1 + i, 0.01 * (i + 1)) for i, g in enumerate(["finger", "thumb", "wrist", "elbow", "shoulder"])}
+    update = {}
+    for g, (k, c) in values.items():
+        update |= {f"{g}_joint_stiffness_n_m_per_rad": k, f"{g}_joint_damping_n_m_s_per_rad": c}
+    got = [(s.stiffness_n_m_per_rad, s.damping_n_m_s_per_rad)
+           for s in springs_from_parameters(js, p.model_copy(update=update))]
+    groups = ["finger"] * 3 + ["thumb"] * 3 + ["wrist", "elbow", "shoulder"]
+    assert got == [values[g] for g in groups]
     with pytest.raises(ValueError, match="unknown joint kind"):
         springs_from_parameters([Joint("x", "knee", "hinge", 0, 1, CENTRE, AXES)], p)
     bodies = RigidBodies(1, REFS, [np.zeros(0, np.int64)] * 2, nodes_m=np.zeros((1, 3)))

@@ -156,7 +156,8 @@ def test_tangent_symmetries_and_batching() -> None:
 
 
 def test_membrane_plane_stress_svk() -> None:
-    """Uniaxial plane stress: E22 = -nu E11 gives S22 = 0 and S11 = E_Y E11; shear S12 = 2G E12."""
+    """Uniaxial plane stress: E22 = -nu E11 gives S22 = 0 and S11 = E_Y E11; shear S12 = 2G E12.
+    Tangent: CC_1111 = CC_2222 = E_Y/(1 - nu^2), CC_1122 = nu E_Y/(1 - nu^2), CC_1212 = G."""
     skin = LinearElasticMembrane.from_parameters(e_mpa=1.5, nu=0.46, thickness_mm=1.5)
     assert skin.e_pa == pytest.approx(1.5e6) and skin.thickness_m == pytest.approx(1.5e-3)
     e11 = 0.2
@@ -169,7 +170,11 @@ def test_membrane_plane_stress_svk() -> None:
     assert s[0, 1] == pytest.approx(2 * skin.e_pa / (2 * (1 + skin.nu)) * e12, rel=1e-12)
     w = skin.strain_energy_density(np.eye(2) + 2 * np.diag([e11, -skin.nu * e11]))
     assert w == pytest.approx(0.5 * skin.e_pa * e11 ** 2, rel=1e-12)
+    ey, nu = skin.e_pa, skin.nu
+    expected = {(0, 0, 0, 0): ey / (1 - nu ** 2), (1, 1, 1, 1): ey / (1 - nu ** 2),
+                (0, 0, 1, 1): nu * ey / (1 - nu ** 2), (0, 1, 0, 1): ey / (2 * (1 + nu))}
     assert tangent.shape == (2, 2, 2, 2)
+    assert {k: tangent[k] for k in expected} == pytest.approx(expected, rel=1e-12)
 
 
 # ------------------------------------------------------------- tension-field skin (wrinkling)

@@ -221,6 +221,28 @@ def test_finger_closing_sense(lay):
         assert np.hypot(*(j.centre + rot)[[0, 2]]) < np.hypot(*(j.centre + tip)[[0, 2]]), f
 
 
+# MODEL.md appendix: phalanx lengths / HL (Buchholz et al. 1992) and diameters / HB (Sancho-Bru
+# et al.), proximal, middle, distal; the thumb's proximal and distal.
+APPENDIX_LENGTH_HL = {"index": (0.245, 0.143, 0.097), "middle": (0.266, 0.170, 0.108),
+                      "ring": (0.244, 0.165, 0.107), "little": (0.204, 0.117, 0.093), "thumb": (0.196, 0.158)}
+APPENDIX_DIAMETER_HB = {"index": (0.229, 0.198, 0.176), "middle": (0.216, 0.197, 0.180),
+                        "ring": (0.203, 0.182, 0.168), "little": (0.183, 0.165, 0.149), "thumb": (0.229, 0.212)}
+
+
+def test_phalanges_follow_the_appendix_tables():
+    """A 181.1 x 78.2 mm hand (ANSUR II female means): each phalanx spans its joint centres over
+    its Buchholz fraction of HL, with the radius of half its Sancho-Bru diameter fraction of HB."""
+    hl, hb = 181.1, 78.2
+    seg = {s.name: s for s in geo.layout(anthropometry(HandSize(hand_length_mm=hl, hand_breadth_mm=hb)),
+                                         Handle(), Posture(), 0.5).segments}
+    for digit, lengths in APPENDIX_LENGTH_HL.items():
+        parts = ("proximal", "distal") if digit == "thumb" else ("proximal", "middle", "distal")
+        for part, length, diameter in zip(parts, lengths, APPENDIX_DIAMETER_HB[digit]):
+            s = seg[f"{digit}_{part}"]
+            assert np.linalg.norm(s.end - s.start) == pytest.approx(length * hl, rel=1e-9), s.name
+            assert (s.r_start, s.r_end) == pytest.approx((0.5 * diameter * hb,) * 2, rel=1e-9), s.name
+
+
 def test_wrap_interference_closed_form(lay):
     """Each phalanx axis comes exactly to R + r - interference from the handle axis."""
     for s in lay.segments:

@@ -57,7 +57,6 @@ def _compose_seconds(text: str) -> float:
 def test_compose_lets_a_stopping_worker_finish_its_job() -> None:
     """A worker stopped by a redeploy gets as long as a job may run before it is killed; a kill
     requeues the job at the cost of one of its attempts."""
-    import yaml
     compose = yaml.safe_load((ROOT / "docker-compose.yml").read_text())
     hard_limit_s = float(compose["x-havsim"]["environment"]["HAVSIM_HARD_TIME_LIMIT_S"])
     assert _compose_seconds(compose["services"]["worker"]["stop_grace_period"]) > hard_limit_s

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import scipy.sparse as sp
+from scipy.spatial.transform import Rotation
 
 from solver.handarm import Bone, HandArmMesh, HandleGeometry
 from solver.rigid import RigidBodies, inv_left_jacobian, log_so3, rodrigues, so3_beta
@@ -261,20 +262,26 @@ def cylinder_bone(radius: float, length: float, axis: np.ndarray, centroid: np.n
     return Bone("cyl", centroid, v, j, nodes)
 
 
-def test_cylinder_mass_matrix_in_a_rotated_state() -> None:
+@pytest.mark.parametrize("psi", [(np.pi / 2, 0.0, 0.0), (0.5, -0.9, 0.3)], ids=["z_to_minus_y", "oblique"])
+def test_cylinder_mass_matrix_in_a_rotated_state(psi: tuple[float, float, float]) -> None:
+    """Cylinder along z turned by the rotation vector psi about its centroid: m I on the
+    translations, no coupling, and about the centroid m a^2/2 along the turned axis n = R e_z,
+    m (3 a^2 + l^2)/12 across it (n from scipy's rotation, independently of the bones' own)."""
     a, ell, rho = 0.01, 0.3, 1600.0
     centroid = np.array([0.1, 0.0, 0.0])
     bone = cylinder_bone(a, ell, np.array([0.0, 0.0, 1.0]), centroid, np.zeros(0, np.int64))
     bodies = RigidBodies(1, centroid[None], [np.zeros(0, np.int64)], nodes_m=np.zeros((1, 3)))
     z = np.zeros(bodies.n_dof)
-    z[bodies.bone_dof(0).start + 3] = np.pi / 2                                 # z axis -> -y
+    z[bodies.bone_dof(0).start + 3:] = psi
     bodies.expand(z, np.zeros((1, 3)))
     m6 = bodies.mass_matrix([bone], rho).toarray()[bodies.bone_dof(0), bodies.bone_dof(0)]
     m = rho * np.pi * a**2 * ell
     np.testing.assert_allclose(m6[:3, :3], m * np.eye(3), rtol=1e-14)
     np.testing.assert_allclose(m6[:3, 3:], 0.0, atol=0)
+    n = Rotation.from_rotvec(psi).apply([0.0, 0.0, 1.0])
     i_t, i_a = m * (3 * a**2 + ell**2) / 12, m * a**2 / 2
-    np.testing.assert_allclose(m6[3:, 3:], np.diag([i_t, i_a, i_t]), atol=1e-16)
+    np.testing.assert_allclose(m6[3:, 3:], i_a * np.outer(n, n) + i_t * (np.eye(3) - np.outer(n, n)),
+                               rtol=0, atol=1e-12 * i_t)
 
 
 def test_mass_matrix_about_an_offset_reference_point_uses_parallel_axes() -> None:
