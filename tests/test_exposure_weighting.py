@@ -75,6 +75,19 @@ def test_nominal_labels_and_exact_edges() -> None:
     lower, upper = bands.band_edges_hz(31)
     assert float(upper) == pytest.approx(10 ** 3.15)
     assert float(lower) == pytest.approx(10 ** 3.05)
+    every = np.arange(bands.BAND_MIN, bands.BAND_MAX + 1)
+    lowers, uppers = bands.band_edges_hz(every)
+    np.testing.assert_array_equal(uppers[:-1], lowers[1:])          # adjacent bands share their edge
+    np.testing.assert_allclose(np.sqrt(lowers * uppers), bands.exact_centre_hz(every), rtol=1e-15)
+
+
+def test_a_line_on_a_band_edge_falls_in_exactly_one_band() -> None:
+    """Bands run from the lower edge up to but not including the upper one; lines exactly on
+    band 20's edges go to band 20 and band 21."""
+    lower, upper = bands.band_edges_hz(20)
+    sums = bands.band_sums(np.array([float(lower), 100.0, float(upper)]), np.array([[1.0, 2.0, 4.0]]),
+                           np.arange(19, 22))
+    np.testing.assert_array_equal(sums, [[0.0, 3.0, 4.0]])
     assert bands.band_number(6.3) == 8
     assert bands.band_number(6.3096) == 8
     assert bands.band_number(1250) == 31

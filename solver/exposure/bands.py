@@ -34,8 +34,6 @@ BAND_MIN, BAND_MAX = -10, 43
 """Band numbers the models accept: 0.1 Hz to 20 kHz."""
 ISO5349_BANDS = (8, 31)
 """First and last band of ISO 5349-1 (6.3 Hz and 1250 Hz nominal)."""
-HALF_BAND = 10.0 ** (1.0 / 20.0)
-"""Ratio of upper band edge to midband frequency, G^(1/(2b)) with G = 10^0.3, b = 3."""
 NOMINAL_MATCH = 0.01
 """A stated band centre names band n if it is within 1 % of its nominal or exact frequency."""
 MIN_LINES_PER_BAND = 4
@@ -53,9 +51,18 @@ def nominal_hz(n: int) -> float:
 
 
 def band_edges_hz(n: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Lower and upper band edges of band numbers ``n``."""
-    centre = exact_centre_hz(n)
-    return centre / HALF_BAND, centre * HALF_BAND
+    """Lower and upper band edges 10^((n -+ 1/2)/10) of band numbers ``n`` (f_m 10^(-+1/20)).
+
+    Both come from one expression of the edge's index, so band n's upper edge is band n + 1's
+    lower edge to the bit: a line on it falls in exactly one band (f_m * 10^(1/20) and
+    f_m+1 / 10^(1/20) differ by a rounding step at most boundaries)."""
+    n = np.asarray(n, dtype=float)
+    return _edge_hz(n), _edge_hz(n + 1.0)
+
+
+def _edge_hz(n: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The lower edge of band n, the upper edge of band n - 1."""
+    return 10.0 ** ((2.0 * n - 1.0) / 20.0)
 
 
 def bandwidth_hz(n: int) -> float:
