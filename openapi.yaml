@@ -60,12 +60,6 @@ paths:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
-        '404':
-          description: No such job or batch of the caller's
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
         '422':
           description: The request does not validate; `errors` names each field
           content:
@@ -175,12 +169,6 @@ paths:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
-        '404':
-          description: No such job or batch of the caller's
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
         '422':
           description: The request does not validate; `errors` names each field
           content:
@@ -235,12 +223,6 @@ paths:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
-        '422':
-          description: The request does not validate; `errors` names each field
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
         '503':
           description: The job store did not answer
           headers:
@@ -280,12 +262,6 @@ paths:
                 $ref: '#/components/schemas/Problem'
         '404':
           description: No such job or batch of the caller's
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '422':
-          description: The request does not validate; `errors` names each field
           content:
             application/problem+json:
               schema:
@@ -350,8 +326,8 @@ paths:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
-        '422':
-          description: The request does not validate; `errors` names each field
+        '409':
+          description: The job has not succeeded (yet)
           content:
             application/problem+json:
               schema:
@@ -363,12 +339,6 @@ paths:
               description: Seconds to wait before sending again
               schema:
                 type: string
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '409':
-          description: The job has not succeeded (yet)
           content:
             application/problem+json:
               schema:
@@ -410,8 +380,8 @@ paths:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
-        '422':
-          description: The request does not validate; `errors` names each field
+        '409':
+          description: The job has not succeeded (yet)
           content:
             application/problem+json:
               schema:
@@ -423,12 +393,6 @@ paths:
               description: Seconds to wait before sending again
               schema:
                 type: string
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '409':
-          description: The job has not succeeded (yet)
           content:
             application/problem+json:
               schema:
@@ -448,11 +412,19 @@ paths:
           title: Job Id
       responses:
         '200':
-          description: Successful Response
+          description: 'JSON; with Accept: text/csv one row per frequency, an attachment'
           content:
             application/json:
-              schema: {}
-            text/csv: {}
+              schema:
+                $ref: '#/components/schemas/Transmissibility'
+            text/csv:
+              schema:
+                type: string
+          headers:
+            Content-Disposition:
+              description: attachment; the file name to save it as
+              schema:
+                type: string
         '401':
           description: No or an unknown API key
           headers:
@@ -464,14 +436,8 @@ paths:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
-        '404':
-          description: No such job, or its request had no harmonic step
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '422':
-          description: The request does not validate; `errors` names each field
+        '409':
+          description: The job has not succeeded (yet)
           content:
             application/problem+json:
               schema:
@@ -487,14 +453,14 @@ paths:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
-        '406':
-          description: Neither application/json nor text/csv is acceptable
+        '404':
+          description: No such job, or its request had no harmonic step
           content:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
-        '409':
-          description: The job has not succeeded (yet)
+        '406':
+          description: Neither application/json nor text/csv is acceptable
           content:
             application/problem+json:
               schema:
@@ -514,11 +480,17 @@ paths:
           title: Job Id
       responses:
         '200':
-          description: Successful Response
+          description: The VTU file, an attachment
           content:
-            application/json:
-              schema: {}
-            application/octet-stream: {}
+            application/octet-stream:
+              schema:
+                type: string
+                format: binary
+          headers:
+            Content-Disposition:
+              description: attachment; the file name to save it as
+              schema:
+                type: string
         '401':
           description: No or an unknown API key
           headers:
@@ -536,8 +508,8 @@ paths:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
-        '422':
-          description: The request does not validate; `errors` names each field
+        '409':
+          description: The job has not succeeded (yet)
           content:
             application/problem+json:
               schema:
@@ -549,12 +521,6 @@ paths:
               description: Seconds to wait before sending again
               schema:
                 type: string
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '409':
-          description: The job has not succeeded (yet)
           content:
             application/problem+json:
               schema:
@@ -610,12 +576,6 @@ paths:
               description: 'The scheme to authenticate with: Bearer'
               schema:
                 type: string
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '404':
-          description: No such job or batch of the caller's
           content:
             application/problem+json:
               schema:
@@ -707,12 +667,6 @@ paths:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
-        '422':
-          description: The request does not validate; `errors` names each field
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
         '503':
           description: The job store did not answer
           headers:
@@ -740,29 +694,6 @@ paths:
           headers:
             WWW-Authenticate:
               description: 'The scheme to authenticate with: Bearer'
-              schema:
-                type: string
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '404':
-          description: No such job or batch of the caller's
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '422':
-          description: The request does not validate; `errors` names each field
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '503':
-          description: The job store did not answer
-          headers:
-            Retry-After:
-              description: Seconds to wait before sending again
               schema:
                 type: string
           content:
@@ -804,23 +735,6 @@ paths:
                 $ref: '#/components/schemas/Problem'
         '404':
           description: No parameter set of that name
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '422':
-          description: The request does not validate; `errors` names each field
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '503':
-          description: The job store did not answer
-          headers:
-            Retry-After:
-              description: Seconds to wait before sending again
-              schema:
-                type: string
           content:
             application/problem+json:
               schema:
@@ -938,12 +852,19 @@ paths:
         description: 'text/csv only: header of the time column, if unrecognised'
       responses:
         '200':
-          description: 'The assessment; with Accept: text/csv the band tables'
+          description: 'The assessment; with Accept: text/csv the band tables, an attachment'
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/ExposureResult'
-            text/csv: {}
+            text/csv:
+              schema:
+                type: string
+          headers:
+            Content-Disposition:
+              description: attachment; the file name to save it as
+              schema:
+                type: string
         '401':
           description: No or an unknown API key
           headers:
@@ -955,25 +876,8 @@ paths:
             application/problem+json:
               schema:
                 $ref: '#/components/schemas/Problem'
-        '404':
-          description: No such job or batch of the caller's
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
         '422':
           description: The request does not validate; `errors` names each field
-          content:
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-        '503':
-          description: The job store did not answer
-          headers:
-            Retry-After:
-              description: Seconds to wait before sending again
-              schema:
-                type: string
           content:
             application/problem+json:
               schema:
@@ -2241,6 +2145,38 @@ components:
       - sensor_rotated
       - bands
       title: TaskResult
+    Transmissibility:
+      properties:
+        frequencies_hz:
+          items:
+            type: number
+          type: array
+          title: Frequencies Hz
+        acceleration_m_s2:
+          type: number
+          title: Acceleration M S2
+          description: The handle's base acceleration per axis, m/s^2
+        points:
+          additionalProperties:
+            $ref: '#/components/schemas/PointTransmissibility'
+          type: object
+          title: Points
+          description: Same-axis magnitudes |A_i|/|A_h| and rss, per output point
+        phase_deg:
+          additionalProperties:
+            $ref: '#/components/schemas/PointTransmissibility'
+          type: object
+          title: Phase Deg
+          description: Same-axis phases per output point; rss is 0
+      type: object
+      required:
+      - frequencies_hz
+      - acceleration_m_s2
+      - points
+      - phase_deg
+      title: Transmissibility
+      description: 'The harmonic step''s transmissibility per output point: what ``/transmissibility``
+        serves as JSON.'
     Spectrum:
       additionalProperties: false
       description: 'Narrowband spectrum: r.m.s. acceleration per line and axis, m/s^2, in sensor axes.'

@@ -24,12 +24,13 @@ from fastapi.responses import JSONResponse
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from pydantic import BaseModel, ValidationError
 from starlette.concurrency import run_in_threadpool
+from starlette.routing import Match, Router
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from api import problems
 from api.problems import Problem, ProblemError
 from api.schemas import (MAX_BATCH_SIZE, Batch, BatchCreate, Health, Job, JobPage, ParameterSetDetail, ParameterSetInfo,
-                         Presets, Readiness)
+                         Presets, Readiness, Transmissibility)
 from solver import MODEL_VERSION, parameters
 from solver.errors import SolverError
 from solver.exposure.assessment import assess
@@ -63,11 +64,21 @@ def _problem(description: str, headers: dict[str, Any] | None = None) -> dict[st
             "content": {problems.PROBLEM_JSON: {"schema": {"$ref": "#/components/schemas/Problem"}}}}
 
 
-_ERRORS: dict[int | str, dict[str, Any]] = {
-    401: _problem("No or an unknown API key", _headers(WWW_Authenticate="The scheme to authenticate with: Bearer")),
+_UNAUTHORIZED: dict[int | str, dict[str, Any]] = {
+    401: _problem("No or an unknown API key", _headers(WWW_Authenticate="The scheme to authenticate with: Bearer"))}
+"""What every /v1 route can answer (each authenticates the caller)."""
+_COMMON: dict[int, dict[str, Any]] = {
     404: _problem("No such job or batch of the caller's"),
+    409: _problem("The job has not succeeded (yet)"),
     422: _problem("The request does not validate; `errors` names each field"),
     503: _problem("The job store did not answer", _headers(Retry_After="Seconds to wait before sending again"))}
+_ATTACHMENT = _headers(Content_Disposition="attachment; the file name to save it as")
+
+
+def _errors(*codes: int) -> dict[int | str, dict[str, Any]]:
+    """The common problems among those a route can answer (``_COMMON``, by status): the spec
+    declares only what a route answers, 503 only where it reads the store, 422 where it validates."""
+    return {code: _COMMON[code] for code in codes}
 
 
 def _submitted(what: str) -> dict[str, Any]:
@@ -147,6 +158,80 @@ class BodyLimit:
         await send({"type": "http.response.body", "body": body})
 
 
+class Authenticate:
+    """ASGI middleware: a request under ``prefix`` is a 401 unless it carries a configured API key,
+    before anything reads its body (a route dependency runs after FastAPI has parsed the body, so a
+    caller without a key was told its body was malformed, 422, or not JSON, 415). The tenant
+    goes in the request's state."""
+
+    def __init__(self, app: ASGIApp, prefix: str, tenants: set[str], bearer: HTTPBearer) -> None:
+        self.app, self.prefix, self.tenants, self.bearer = app, prefix, tenants, bearer
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] == "http" and scope["path"].startswith(self.prefix):
+            creds = await self.bearer(Request(scope))
+            tenant = None if creds is None else tenant_of(creds.credentials)
+            if tenant not in self.tenants:
+                answer = problems.problem_response(401, "unauthorized", "send 'Authorization: Bearer <API key>' "
+                                                   "with a configured key", scope["path"],
+                                                   {"WWW-Authenticate": "Bearer"})
+                await answer(scope, receive, send)
+                return
+            scope.setdefault("state", {})["tenant"] = tenant
+        await self.app(scope, receive, send)
+
+
+class Methods:
+    """ASGI middleware for the methods FastAPI's routing leaves out (RFC 9110 9.3.2, 9.3.7, 15.5.6):
+    HEAD is answered as GET without the body (a FastAPI route takes only the methods it names),
+    OPTIONS with 204 and ``Allow``, and a method the path does not take with a 405 whose ``Allow``
+    names every method of the path (Starlette's names the first route of the path it finds: GET
+    for a job, which takes DELETE too)."""
+
+    def __init__(self, app: ASGIApp, routers: tuple[Router, ...]) -> None:
+        self.app, self.routers = app, routers
+
+    def _methods(self, scope: Scope) -> set[str]:
+        """The methods the routes of the request's path take (none for an unknown path). Each
+        router's own routes: an included router is listed in the app's as one entry without methods."""
+        routes = [r for router in self.routers for r in router.routes if getattr(r, "methods", None)]
+        return {m for route in routes if route.matches(scope)[0] != Match.NONE for m in route.methods}
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        methods = self._methods(scope) if scope["type"] == "http" else set()
+        if not methods or scope["method"] in methods:
+            await self.app(scope, receive, send)
+        elif scope["method"] == "HEAD" and "GET" in methods:
+            await self.app({**scope, "method": "GET"}, receive, _headers_only(send))
+        else:
+            allow = ", ".join(sorted(methods | {"OPTIONS"} | ({"HEAD"} if "GET" in methods else set())))
+            answer = Response(status_code=204, headers={"Allow": allow}) if scope["method"] == "OPTIONS" else \
+                problems.problem_response(405, "method-not-allowed", f"{scope['method']} is not a method of "
+                                          f"{scope['path']}; it takes {allow}", scope["path"], {"Allow": allow})
+            await answer(scope, receive, send)
+
+
+def _headers_only(send: Send) -> Send:
+    """``send`` with every body chunk emptied: a HEAD answer has the headers of its GET's."""
+
+    async def headers_only(message: Message) -> None:
+        await send({**message, "body": b""} if message["type"] == "http.response.body" else message)
+
+    return headers_only
+
+
+def _without_default_422(spec: dict[str, Any]) -> dict[str, Any]:
+    """``spec`` without the 422 FastAPI declares for every route with a parameter: a job's or a
+    set's id in the path never fails validation (an unknown one is a 404), and routes that do
+    validate declare their 422 as a problem."""
+    for operation in (op for ops in spec["paths"].values() for op in ops.values()):
+        if "application/json" in operation["responses"].get("422", {}).get("content", {}):
+            del operation["responses"]["422"]
+    for name in ("HTTPValidationError", "ValidationError"):
+        spec["components"]["schemas"].pop(name, None)
+    return spec
+
+
 def _encode_cursor(seq: int) -> str:
     return base64.urlsafe_b64encode(f"seq:{seq}".encode()).decode().rstrip("=")
 
@@ -175,12 +260,6 @@ def _transmissibility_csv(harmonic: dict[str, Any]) -> str:
     writer.writerow(header)
     writer.writerows(zip(*columns))
     return out.getvalue()
-
-
-def _transmissibility_json(harmonic: dict[str, Any]) -> dict[str, Any]:
-    return {"frequencies_hz": harmonic["frequencies_hz"], "acceleration_m_s2": harmonic["acceleration_m_s2"],
-            "points": {p: v["transmissibility"] for p, v in harmonic["points"].items()},
-            "phase_deg": {p: v["phase_deg"] for p, v in harmonic["points"].items()}}
 
 
 CSV_MEDIA_TYPES = ("text/csv", "application/csv", "text/tab-separated-values", "text/plain")
@@ -310,11 +389,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     tenants = {tenant_of(k) for k in settings.api_keys}
     bearer = HTTPBearer(auto_error=False, description="An API key from HAVSIM_API_KEYS")
 
-    def tenant(creds: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer)]) -> str:
-        if creds is None or tenant_of(creds.credentials) not in tenants:
-            raise ProblemError(401, "unauthorized", "send 'Authorization: Bearer <API key>' with a configured key",
-                               headers={"WWW-Authenticate": "Bearer"})
-        return tenant_of(creds.credentials)
+    def tenant(request: Request, _: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer)]) -> str:
+        """The caller's tenant, which ``Authenticate`` found (``bearer`` declares the scheme in the spec)."""
+        return str(request.state.tenant)
 
     Tenant = Annotated[str, Depends(tenant)]
 
@@ -326,9 +403,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app = FastAPI(title="havsim", version=API_VERSION, lifespan=lifespan,
                   description="Hand-arm vibration simulation service: submit a simulation request, poll the "
                               "job, fetch the result document, pressure map, transmissibility and VTU model.")
-    app.add_middleware(BodyLimit, max_bytes=settings.max_body_bytes)
     problems.install(app)
-    v1 = APIRouter(prefix="/v1", responses=_ERRORS)
+    v1 = APIRouter(prefix="/v1", responses=_UNAUTHORIZED)
+    app.add_middleware(Authenticate, prefix=f"{v1.prefix}/", tenants=tenants, bearer=bearer)
+    app.add_middleware(Methods, routers=(app.router, v1))
+    app.add_middleware(BodyLimit, max_bytes=settings.max_body_bytes)
 
     def owned(tenant_id: str, job_id: str) -> JobRecord:
         job = store.get_owned(tenant_id, job_id)
@@ -353,7 +432,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         return block
 
     @v1.post("/simulations", status_code=202, response_model=Job, summary="Submit a simulation",
-             responses={202: {"headers": _submitted("job")},
+             responses={**_errors(422, 503), 202: {"headers": _submitted("job")},
                         200: {"model": Job, "description": "Idempotent replay, or an identical request's stored result",
                               "headers": _submitted("job")},
                         409: _problem("The Idempotency-Key was used with another request"),
@@ -372,7 +451,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             response.headers["Idempotent-Replayed"] = "true"
         return Job.of(sub.job, deduplicated=sub.deduplicated)
 
-    @v1.get("/simulations", response_model=JobPage, summary="List the caller's jobs, newest first")
+    @v1.get("/simulations", response_model=JobPage, summary="List the caller's jobs, newest first",
+            responses=_errors(422, 503))
     def list_jobs(tenant_id: Tenant,
                   status: Annotated[Literal["queued", "running", "succeeded", "failed", "cancelled"] | None,
                                     Query(description="Only jobs in this status")] = None,
@@ -384,12 +464,13 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         jobs = jobs[:limit]
         return JobPage(items=[Job.of(j) for j in jobs], next_cursor=_encode_cursor(jobs[-1].seq) if more else None)
 
-    @v1.get("/simulations/{job_id}", response_model=Job, summary="Job status, progress and timestamps")
+    @v1.get("/simulations/{job_id}", response_model=Job, summary="Job status, progress and timestamps",
+            responses=_errors(404, 503))
     def get_job(job_id: str, tenant_id: Tenant) -> Job:
         return Job.of(owned(tenant_id, job_id))
 
     @v1.delete("/simulations/{job_id}", status_code=204, summary="Cancel a queued or running job, or delete a finished one",
-               responses={200: {"model": Job, "description": "Cancelled (queued job), or unchanged"},
+               responses={**_errors(404, 503), 200: {"model": Job, "description": "Cancelled (queued job), or unchanged"},
                           202: {"model": Job, "description": "Running job flagged; the worker stops at its next check"}})
     def delete_job(job_id: str, tenant_id: Tenant) -> Response:
         outcome = service.cancel_or_delete(tenant_id, job_id)
@@ -401,31 +482,35 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         return JSONResponse(Job.of(job).model_dump(mode="json"), status_code=202 if kind == "cancelling" else 200)
 
     @v1.get("/simulations/{job_id}/result", summary="The whole result document",
-            responses={200: {"model": SimulationResult}, 409: _problem("The job has not succeeded (yet)")})
+            responses={**_errors(404, 409, 503), 200: {"model": SimulationResult}})
     def get_result(job_id: str, tenant_id: Tenant) -> Response:
         return Response(result_of(tenant_id, job_id), media_type="application/json")
 
     @v1.get("/simulations/{job_id}/pressure-map", response_model=PressureMap,
             summary="Contact pressure on the unrolled handle",
-            responses={409: _problem("The job has not succeeded (yet)")})
+            responses=_errors(404, 409, 503))
     def get_pressure_map(job_id: str, tenant_id: Tenant) -> dict[str, Any]:
         return section(tenant_id, job_id, "grip")["pressure_map"]
 
     @v1.get("/simulations/{job_id}/transmissibility", summary="Transmissibility per output point (JSON or CSV)",
-            responses={200: {"content": {"application/json": {}, "text/csv": {}}},
+            responses={**_errors(409, 503),
+                       200: {"model": Transmissibility, "content": {"text/csv": {"schema": {"type": "string"}}},
+                             "description": "JSON; with Accept: text/csv one row per frequency, an attachment",
+                             "headers": _ATTACHMENT},
                        404: _problem("No such job, or its request had no harmonic step"),
-                       406: _problem("Neither application/json nor text/csv is acceptable"),
-                       409: _problem("The job has not succeeded (yet)")})
+                       406: _problem("Neither application/json nor text/csv is acceptable")})
     def get_transmissibility(job_id: str, tenant_id: Tenant, request: Request) -> Response:
         harmonic = section(tenant_id, job_id, "harmonic")
         if _wants_csv(request):
             return Response(_transmissibility_csv(harmonic), media_type="text/csv",
                             headers={"Content-Disposition": f'attachment; filename="{job_id}-transmissibility.csv"'})
-        return JSONResponse(_transmissibility_json(harmonic))
+        return Response(Transmissibility.of(harmonic).model_dump_json(), media_type="application/json")
 
     @v1.get("/simulations/{job_id}/model.vtu", summary="The deformed model for ParaView (VTK XML unstructured grid)",
-            responses={200: {"content": {"application/octet-stream": {}}},
-                       409: _problem("The job has not succeeded (yet)")})
+            response_class=Response,
+            responses={**_errors(404, 409, 503),
+                       200: {"content": {"application/octet-stream": {"schema": {"type": "string", "format": "binary"}}},
+                             "description": "The VTU file, an attachment", "headers": _ATTACHMENT}})
     def get_vtu(job_id: str, tenant_id: Tenant) -> Response:
         result_of(tenant_id, job_id)
         data = store.artifact(job_id, "model.vtu")
@@ -435,7 +520,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                         headers={"Content-Disposition": f'attachment; filename="{job_id}.vtu"'})
 
     @v1.post("/batches", status_code=202, response_model=Batch, summary="Submit many simulations at once",
-             responses={202: {"headers": _submitted("batch")},
+             responses={**_errors(422, 503), 202: {"headers": _submitted("batch")},
                         200: {"model": Batch, "description": "Idempotent replay", "headers": _submitted("batch")},
                         409: _problem("The Idempotency-Key was used with another request"),
                         413: _problem("The body is larger than the service accepts"),
@@ -452,7 +537,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             response.headers["Idempotent-Replayed"] = "true"
         return Batch.of(sub.batch, [store.get_owned(tenant_id, j) for j in sub.batch.job_ids])
 
-    @v1.get("/batches/{batch_id}", response_model=Batch, summary="A batch's jobs, reported together")
+    @v1.get("/batches/{batch_id}", response_model=Batch, summary="A batch's jobs, reported together",
+            responses=_errors(404, 503))
     def get_batch(batch_id: str, tenant_id: Tenant) -> Batch:
         batch = store.get_batch(batch_id)
         if batch is None or batch.tenant != tenant_id:
@@ -490,8 +576,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                          "y_column, z_column, time_column for header names that are not recognised "
                          "(docs/exposure.md).",
              openapi_extra={"requestBody": _EXPOSURE_BODY},
-             responses={200: {"content": {"application/json": {}, "text/csv": {}},
-                              "description": "The assessment; with Accept: text/csv the band tables"},
+             responses={**_errors(422),
+                        200: {"content": {"application/json": {}, "text/csv": {"schema": {"type": "string"}}},
+                              "description": "The assessment; with Accept: text/csv the band tables, an attachment",
+                              "headers": _ATTACHMENT},
                         406: _problem("Neither application/json nor text/csv is acceptable"),
                         413: _problem("The body is larger than the service accepts"),
                         415: _problem("The body is neither JSON nor CSV")})
@@ -545,7 +633,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     def openapi() -> dict[str, Any]:
         if app.openapi_schema is None:
-            generate_openapi()["components"]["schemas"].update(_component_schemas(ExposureRequest, Problem))
+            _without_default_422(generate_openapi())["components"]["schemas"].update(
+                _component_schemas(ExposureRequest, Problem))
         return app.openapi_schema
 
     app.openapi = openapi  # type: ignore[method-assign]
@@ -553,8 +642,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     @app.get("/healthz", response_model=Health, summary="The API process is up")
     def healthz() -> Health:
         return Health(status="ok")
-
-    app.add_api_route("/healthz", healthz, methods=["HEAD"], include_in_schema=False)  # load balancers' probes
 
     @app.get("/readyz", response_model=Readiness, summary="Store and broker reachable, a worker alive",
              responses={503: _problem("Store or broker unreachable, or no live worker")})

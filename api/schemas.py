@@ -9,6 +9,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from api.problems import job_problem
 from solver.request import SimulationRequest
+from solver.result import PointTransmissibility
 from worker.store import BatchRecord, JobRecord, JobStatus
 
 MAX_BATCH_SIZE = 100
@@ -96,6 +97,24 @@ class Batch(BaseModel):
         done = counts["queued"] == 0 and counts["running"] == 0
         return cls(id=batch.id, created_at=_time(batch.created_at), status="completed" if done else "in_progress",
                    counts=counts, jobs=[Job.of(j, j.batch_id != batch.id) for j in jobs if j is not None])
+
+
+class Transmissibility(BaseModel):
+    """The harmonic step's transmissibility per output point: what ``/transmissibility`` serves as JSON."""
+
+    frequencies_hz: list[float]
+    acceleration_m_s2: float = Field(description="The handle's base acceleration per axis, m/s^2")
+    points: dict[str, PointTransmissibility] = Field(description="Same-axis magnitudes |A_i|/|A_h| and rss, "
+                                                                 "per output point")
+    phase_deg: dict[str, PointTransmissibility] = Field(description="Same-axis phases per output point; rss is 0")
+
+    @classmethod
+    def of(cls, harmonic: dict[str, Any]) -> "Transmissibility":
+        """From a stored result's ``harmonic`` section."""
+        points = harmonic["points"]
+        return cls(frequencies_hz=harmonic["frequencies_hz"], acceleration_m_s2=harmonic["acceleration_m_s2"],
+                   points={p: v["transmissibility"] for p, v in points.items()},
+                   phase_deg={p: v["phase_deg"] for p, v in points.items()})
 
 
 class ParameterSetInfo(BaseModel):

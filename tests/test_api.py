@@ -20,10 +20,10 @@ import pytest
 import redis
 import yaml
 
-from conftest import COARSE, KEYS, Api
+from conftest import COARSE, KEYS, Api, free_port, make_settings
 from solver.request import SimulationRequest
-from solver.result import (HarmonicPoint, HarmonicResult, PointTransmissibility, Provenance, SimulationResult,
-                           SweepAccuracy)
+from solver.result import (FingerContact, GripResult, HarmonicPoint, HarmonicResult, PointTransmissibility, PressureMap,
+                           Provenance, SimulationResult, SweepAccuracy)
 from worker.store import Store
 
 HARMONIC = {"grip_force_n": 30, "mesh": {"resolution": "coarse"}, "analyses": ["grip", "harmonic"],
@@ -55,6 +55,19 @@ def harmonic_result(request: dict[str, Any]) -> SimulationResult:
                                 accuracy=SweepAccuracy(method="direct", basis_size=0, check_frequencies_hz=[],
                                                        max_relative_error=0.0, tolerance=0.01,
                                                        fell_back_to_direct=False)))
+
+
+def grip_result(request: dict[str, Any]) -> SimulationResult:
+    """A valid result document of a grip step alone, with a 1 x 2 pressure map."""
+    finger = FingerContact(contact_force_n=30.0, max_pressure_kpa=2.0, sensor_peak_pressure_kpa=1.5,
+                           contact_area_mm2=100.0)
+    grip = GripResult(converged=True, grip_force_n=30.0, requested_grip_force_n=30.0, fingers={"index": finger},
+                      pressure_map=PressureMap(theta_deg=[0.0, 90.0], y_mm=[0.0], pressure_kpa=[[1.0, 2.0]]),
+                      pressure_sensor_diameter_mm=6.0, peak_log_strain={}, newton_iterations=3, load_steps=[],
+                      convergence_criteria={}, contact_converged=True, augmentation_change_relative=0.0,
+                      contact_penetration_um=1.0)
+    return harmonic_result(HARMONIC).model_copy(update={"request": SimulationRequest.model_validate(request),
+                                                        "grip": grip, "harmonic": None})
 
 
 def finish(store: Store, job_id: str, result: SimulationResult, vtu: bytes = b"<VTKFile/>") -> None:
@@ -90,6 +103,18 @@ def test_requests_without_a_valid_key_are_401(api: Api) -> None:
     assert api.anonymous.get("/healthz").json() == {"status": "ok"}
     assert api.anonymous.head("/healthz").status_code == 200  # a load balancer's HEAD probe
     assert api.store.list_jobs("", None, None, 10) == []
+
+
+@pytest.mark.parametrize("path", ["/v1/simulations", "/v1/batches", "/v1/exposure"])
+def test_a_caller_without_a_key_is_401_whatever_its_body(api: Api, path: str) -> None:
+    """The key is checked before the body is read: a malformed body was a 422, a non-JSON one a 415."""
+    for content, media in ((b'{"grip_force_n": 30,', "application/json"), (b"grip_force_n=30", "text/plain"),
+                           (b'{"grip_force_n": -1}', "application/json")):
+        for auth in ({}, {"Authorization": "Bearer nope"}):
+            r = api.anonymous.post(path, content=content, headers={"Content-Type": media, **auth})
+            assert_problem(r, 401, "unauthorized")
+            assert r.headers["www-authenticate"] == "Bearer" and r.json()["instance"] == path
+    assert job_ids(api.alice) == []
 
 
 def test_another_tenants_job_is_a_404(api: Api) -> None:
@@ -597,3 +622,143 @@ def test_the_headers_clients_act_on_are_the_ones_the_spec_declares(api: Api) -> 
     r = api.anonymous.get("/v1/simulations")
     assert r.status_code == 401 and "WWW-Authenticate" in spec["/v1/simulations"]["get"]["responses"]["401"]["headers"]
     assert r.headers["www-authenticate"] == "Bearer"
+
+
+def test_head_is_get_without_the_body_and_allow_names_every_method(api: Api) -> None:
+    """HEAD was a 405 on every /v1 route (a FastAPI route takes only GET), OPTIONS too, and a
+    405's Allow named one route's methods: GET on a job, which takes DELETE as well."""
+    job_id = api.alice.post("/v1/simulations", json=HARMONIC).json()["id"]
+    finish(api.store, job_id, harmonic_result(HARMONIC))
+    for path in ("", "/result", "/transmissibility", "/model.vtu", "/pressure-map"):
+        get, head = (api.alice.request(m, f"/v1/simulations/{job_id}{path}") for m in ("GET", "HEAD"))
+        assert (head.status_code, head.content) == (get.status_code, b""), path
+        assert {**head.headers, "date": ""} == {**get.headers, "date": ""}, path
+    assert api.anonymous.head("/v1/presets").status_code == 401 and api.anonymous.head("/healthz").status_code == 200
+    options = api.alice.options(f"/v1/simulations/{job_id}")
+    assert options.status_code == 204 and options.headers["allow"] == "DELETE, GET, HEAD, OPTIONS"
+    for method, path, allow in (("PUT", "/v1/simulations", "GET, HEAD, OPTIONS, POST"),
+                                ("PATCH", f"/v1/simulations/{job_id}", "DELETE, GET, HEAD, OPTIONS"),
+                                ("GET", "/v1/batches", "OPTIONS, POST")):
+        r = api.alice.request(method, path)
+        assert assert_problem(r, 405, "method-not-allowed")["detail"].endswith(allow) and r.headers["allow"] == allow
+    assert api.alice.get(f"/v1/simulations/{job_id}").json()["status"] == "succeeded"
+
+
+API_HEADERS = ("location", "idempotent-replayed", "content-disposition", "retry-after", "www-authenticate")
+"""The response headers a client acts on: each one served must be declared for its status."""
+STORELESS = ("/v1/presets", "/v1/parameter-sets/{name}", "/v1/exposure")
+
+
+class Answers:
+    """The API's responses by operation (lower-case method, route template), to hold against the spec."""
+
+    def __init__(self) -> None:
+        self.seen: dict[tuple[str, str], list[httpx.Response]] = {}
+
+    def call(self, client: httpx.Client, method: str, route: str, path: str | None = None,
+             **kw: Any) -> httpx.Response:
+        r = client.request(method, path or route, **kw)
+        self.seen.setdefault((method.lower(), route), []).append(r)
+        return r
+
+
+def answer_submissions(api: Api, answers: Answers) -> None:
+    """POST /v1/simulations and /v1/batches into each of their statuses but 401 and 503."""
+    key = {"Idempotency-Key": "spec"}
+    for route, body, other in (("/v1/simulations", HARMONIC, COARSE),
+                               ("/v1/batches", {"requests": [COARSE]}, {"requests": [HARMONIC]})):
+        for kw in ({"json": body, "headers": key}, {"json": body, "headers": key}, {"json": other, "headers": key},
+                   {"json": {**other, "pad": "x" * 30_000}}, {"json": {"grip_force_n": -1}},
+                   {"content": b"{}", "headers": {"Content-Type": "text/plain"}}):
+            answers.call(api.alice, "POST", route, **kw)
+
+
+def answer_job_routes(api: Api, answers: Answers) -> None:
+    """A job's routes for a grip-only and a harmonic result, a queued, a running and an unknown job."""
+    bodies = [{**COARSE, "grip_force_n": 31}, HARMONIC, {**COARSE, "grip_force_n": 33}, {**COARSE, "grip_force_n": 34}]
+    grip, harmonic, queued, running = (api.alice.post("/v1/simulations", json=b).json()["id"] for b in bodies)
+    finish(api.store, grip, grip_result(bodies[0]))
+    finish(api.store, harmonic, harmonic_result(HARMONIC))
+    assert api.store.acquire(running, "w", time.time(), 30.0) is not None
+    job, unknown = "/v1/simulations/{job_id}", str(uuid.uuid4())
+    for suffix in ("", "/result", "/pressure-map", "/transmissibility", "/model.vtu"):
+        for job_id in (grip, harmonic, queued, unknown):
+            answers.call(api.alice, "GET", job + suffix, f"/v1/simulations/{job_id}{suffix}")
+    for accept in ("text/csv", "image/png"):
+        answers.call(api.alice, "GET", job + "/transmissibility", f"/v1/simulations/{harmonic}/transmissibility",
+                     headers={"Accept": accept})
+    for job_id in (queued, running, harmonic, unknown):
+        answers.call(api.alice, "DELETE", job, f"/v1/simulations/{job_id}")
+
+
+def answer_other_routes(api: Api, answers: Answers) -> None:
+    """Listing, batches, presets, parameter sets and exposure, in each status but 401 and 503."""
+    answers.call(api.alice, "GET", "/v1/simulations")
+    answers.call(api.alice, "GET", "/v1/simulations", params={"limit": 0})
+    batch = api.alice.post("/v1/batches", json={"requests": [COARSE]}).json()["id"]
+    for batch_id in (batch, str(uuid.uuid4())):
+        answers.call(api.alice, "GET", "/v1/batches/{batch_id}", f"/v1/batches/{batch_id}")
+    answers.call(api.alice, "GET", "/v1/presets")
+    for name in ("wang2022", "nope"):
+        answers.call(api.alice, "GET", "/v1/parameter-sets/{name}", f"/v1/parameter-sets/{name}")
+    exposure = {"tasks": [ONE_BAND]}
+    for kw in ({"json": exposure}, {"json": exposure, "headers": {"Accept": "text/csv"}},
+               {"json": exposure, "headers": {"Accept": "image/png"}}, {"json": {"tasks": []}},
+               {"content": b"x" * 30_000, "headers": {"Content-Type": "text/csv"}},
+               {"content": b"{}", "headers": {"Content-Type": "image/png"}}):
+        answers.call(api.alice, "POST", "/v1/exposure", **kw)
+    answers.call(api.anonymous, "GET", "/readyz")
+    api.store.beat("spec-worker", time.time())
+    answers.call(api.anonymous, "GET", "/readyz")
+    answers.call(api.anonymous, "GET", "/healthz")
+
+
+def answer_401_and_503(api: Api, dead: Api, answers: Answers) -> None:
+    """Every /v1 operation called so far again without a key, and on a store that is down."""
+    for (method, route), answered in list(answers.seen.items()):
+        if not route.startswith("/v1/"):
+            continue
+        sent = answered[0].request
+        answers.call(api.anonymous, method, route, sent.url.path, content=sent.content,
+                     headers={k: v for k, v in sent.headers.items() if k == "content-type"})
+        if route not in STORELESS:
+            body = {"json": COARSE if route == "/v1/simulations" else {"requests": [COARSE]}} if method == "post" else {}
+            answers.call(dead.alice, method, route, sent.url.path, **body)
+
+
+def assert_declared(spec: dict[str, Any], method: str, route: str, r: httpx.Response) -> None:
+    """The response's status is declared with its content type, headers and members."""
+    declared = spec["paths"][route][method]["responses"][str(r.status_code)]
+    media = r.headers.get("content-type", "").split(";")[0]
+    assert media in declared.get("content", {}) or not (r.content or declared.get("content")), (r.status_code, media)
+    assert {h for h in API_HEADERS if h in r.headers} <= {h.lower() for h in declared.get("headers", {})}, r.status_code
+    schema = declared.get("content", {}).get(media, {}).get("schema", {})
+    component = spec["components"]["schemas"].get(schema.get("$ref", "").rpartition("/")[2], {})
+    if component and not component.get("additionalProperties"):
+        assert set(component.get("required", [])) <= set(r.json()) <= set(component["properties"]), r.status_code
+
+
+def test_the_spec_declares_what_each_route_answers_and_nothing_else(backend: str, tmp_path: Path,
+                                                                   start_api: Callable[..., Api]) -> None:
+    """Every status a route answers is declared with the content type, members and headers it
+    is served with, and every declared status and content type is answered. The spec declared
+    404 on submissions and listings, 422 where nothing is validated, 503 where the store is
+    never read, JSON from /model.vtu, no shape for /transmissibility's JSON and no
+    Content-Disposition."""
+    spec = yaml.safe_load((Path(__file__).resolve().parents[1] / "openapi.yaml").read_text())
+    api = start_api(make_settings(backend, tmp_path, max_body_bytes=20_000))
+    dead = start_api(make_settings("redis", tmp_path / "dead", redis_url=f"redis://127.0.0.1:{free_port()}/0"))
+    answers = Answers()
+    for answer in (answer_submissions, answer_job_routes, answer_other_routes):
+        answer(api, answers)
+    answer_401_and_503(api, dead, answers)
+    for route, operations in spec["paths"].items():
+        for method, operation in operations.items():
+            answered = answers.seen.get((method, route), [])
+            assert {str(r.status_code) for r in answered} == set(operation["responses"]), (method, route)
+            for r in answered:
+                assert_declared(spec, method, route, r)
+            for code, declared in operation["responses"].items():
+                media = {r.headers.get("content-type", "").split(";")[0] for r in answered
+                         if str(r.status_code) == code} - {""}
+                assert set(declared.get("content", {})) == media, (method, route, code)
