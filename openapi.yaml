@@ -1261,6 +1261,8 @@ components:
           maximum: 105.0
           minimum: 70.0
           title: Hand Breadth Mm
+          description: Hand breadth. Broad, short hands (e.g. 160 x 100 or 105 mm) whose thumb metacarpal
+            cannot reach the handle are refused naming this field
           default: 88.3
       additionalProperties: false
       type: object
@@ -1273,14 +1275,18 @@ components:
           maximum: 60.0
           minimum: 25.0
           title: Diameter Mm
-          description: 'Handle diameter (ISO 10819: 40 mm)'
+          description: 'Handle diameter (ISO 10819: 40 mm). Long hands do not fit the thinnest handles
+            (their fingertips would reach the thumb or the palm; e.g. a 225 x 88.3 mm hand needs more
+            than 30 mm): refused naming this field'
           default: 40.0
         length_mm:
           type: number
           maximum: 300.0
           minimum: 100.0
           title: Length Mm
-          description: 'Handle length (ISO 10819: 150 mm)'
+          description: 'Handle length (ISO 10819: 150 mm). It must be at least the hand''s extent along
+            the handle, which grows with the hand breadth (105.4 mm for the default hand, 84 to 125 mm
+            over the accepted hands); a shorter handle is refused naming this field and the length needed'
           default: 150.0
       additionalProperties: false
       type: object

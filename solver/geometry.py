@@ -10,16 +10,17 @@ into OCC solids (hand tissue, arm tissue, bones) in the current gmsh model. The 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import gmsh
 import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import brentq
 
-from solver.anthropometry import FINGERS, Anthropometry
+from solver.anthropometry import FINGERS, Anthropometry, anthropometry
 from solver.errors import InvalidModelError, MeshingError
 from solver.handarm import BONES, SKIN_GROUPS
-from solver.request import Handle, Posture
+from solver.request import Handle, HandSize, Posture
 
 HAND, ARM = 0, 1
 """Region indices into ``solver.handarm.TISSUE_REGIONS``."""
@@ -33,6 +34,8 @@ BONE_END_FRACTION = 0.12
 """Tissue left between a phalanx bone end and its joint centre, fraction of the phalanx length."""
 THUMB_CMC_PALMAR = 0.25
 """Palmar offset of the thumb CMC from the palm mid-plane, fraction of the wrist thickness."""
+DIAMETER, LENGTH, BREADTH = "handle.diameter_mm", "handle.length_mm", "hand.hand_breadth_mm"
+"""Request fields a layout misfit names (``InvalidModelError.details["field"]``)."""
 
 Vec = NDArray[np.float64]
 
@@ -144,7 +147,7 @@ def wrap_chain(p0: Vec, lengths: tuple[float, ...], radii: tuple[float, ...], R:
         d, rho = R + r - delta, float(np.hypot(*p))
         if rho < d:
             raise InvalidModelError(f"a finger joint lies {d - rho:.1f} mm inside its contact circle: "
-                                    "the hand does not fit this handle", stage="geometry")
+                                    "the hand does not fit this handle", stage="geometry", field=DIAMETER)
         phi, tstar = np.arctan2(p[1], p[0]), np.sqrt(rho ** 2 - d ** 2)
         if tstar <= L:
             phit = phi + sense * np.arccos(d / rho)
@@ -179,7 +182,7 @@ def _palm_placement(R: float, delta: float, b_w: float, b_k: float, dist_k: floa
         s0 = float(np.clip(z_w / dist_k, 0.0, 1.0))
         hi, lo = -(b_w + s0 * (b_k - b_w)), -(R + 3.0 * max(b_w, b_k))
         if gap(hi, z_w) >= 0.0:
-            raise InvalidModelError("the palm does not reach the handle", stage="geometry")
+            raise InvalidModelError("the palm does not reach the handle", stage="geometry", field=DIAMETER)
         return brentq(gap, lo, hi, args=(z_w,), xtol=1e-10)
 
     # fixed point x_p = palm_x(wrist_z(x_p)), bracketed between a palm far off and one on the axis
@@ -197,8 +200,8 @@ def _thumb_chain(cmc: Vec, y_t: float, lengths: tuple[float, float, float], radi
     mis = np.abs(np.linalg.norm(mcp - cmc, axis=1) - lengths[0])
     fits = np.flatnonzero(mis < 0.5)
     if fits.size == 0:
-        raise InvalidModelError(f"the thumb metacarpal ({lengths[0]:.0f} mm) cannot reach the handle",
-                                stage="geometry")
+        raise InvalidModelError(f"the thumb metacarpal ({lengths[0]:.0f} mm) cannot reach the handle: the hand is "
+                                "too broad for its length on this handle", stage="geometry", field=BREADTH)
     best, best_bend = fits[0], np.inf
     for i in fits:
         chain = wrap_chain(mcp[i, [0, 2]], lengths[1:], radii[1:], R, delta, -1)
@@ -239,7 +242,7 @@ def layout(an: Anthropometry, handle: Handle, posture: Posture, interference_mm:
     rho_mid = np.hypot(R + r["middle"][0] - delta, 0.5 * L["middle"][0])
     x_p, z_w = _palm_placement(R, delta, b_w, b_k, dist_k, an.mcp_distal["middle"], rho_mid)
     if z_w - dist_k > 0.0:
-        raise InvalidModelError("the palm does not reach the handle axis", stage="geometry")
+        raise InvalidModelError("the palm does not reach the handle axis", stage="geometry", field=DIAMETER)
     fy = _finger_y(an)
     chains = {f: wrap_chain(np.array([x_p, z_w - an.mcp_distal[f]]), L[f], r[f], R, delta, +1)
               for f in FINGERS}
@@ -258,7 +261,8 @@ def layout(an: Anthropometry, handle: Handle, posture: Posture, interference_mm:
     y_hi = max(y_t + max(r["thumb"][1:]), cmc[1] + r["thumb"][0], y_c + a_k, a_w)
     if y_hi - y_lo > handle.length_mm:
         raise InvalidModelError(f"the hand spans {y_hi - y_lo:.0f} mm along the handle, longer than the "
-                                f"{handle.length_mm:.0f} mm handle", stage="geometry")
+                                f"{handle.length_mm:.0f} mm handle", stage="geometry", field=LENGTH,
+                                bound={"ge": float(np.ceil(10.0 * (y_hi - y_lo)) / 10.0)})
     off = -0.5 * (y_lo + y_hi)
     wrist = np.array([x_p, off, z_w])
     knuckle = np.array([x_p, y_c + off, z_w - dist_k])
@@ -297,6 +301,37 @@ def layout(an: Anthropometry, handle: Handle, posture: Posture, interference_mm:
             "finger_y_mm": {f: fy[f] + off for f in FINGERS}, "hand_y_extent_mm": (y_lo + off, y_hi + off)}
     return Layout(segments, bones, joints, palm, arm, R, handle.length_mm, delta,
                   _landmark_targets(segments, palm, arm), info)
+
+
+@dataclass(frozen=True)
+class Misfit:
+    """Why a hand cannot be laid out round a handle: the request field to change (dotted, as in
+    a validation error), the layout's message and the bound the field must meet, if one is known."""
+
+    field: str
+    message: str
+    bound: tuple[tuple[str, float], ...] = ()
+
+
+def handle_misfit(hand: HandSize, handle: Handle) -> Misfit | None:
+    """What ``layout`` would refuse for this hand on this handle, or None if it lays out.
+
+    Only the hand and the handle decide: the hand is built round the handle and the posture
+    moves the arm alone, which no layout check looks at. The request validator calls this for
+    every request, so the answer is cached (one layout takes some 25 ms).
+    """
+    return _misfit(hand.hand_length_mm, hand.hand_breadth_mm, handle.diameter_mm, handle.length_mm)
+
+
+@lru_cache(maxsize=1024)
+def _misfit(hand_length_mm: float, hand_breadth_mm: float, diameter_mm: float, length_mm: float) -> Misfit | None:
+    hand = HandSize(hand_length_mm=hand_length_mm, hand_breadth_mm=hand_breadth_mm)
+    try:
+        layout(anthropometry(hand), Handle(diameter_mm=diameter_mm, length_mm=length_mm), Posture(), 0.5)
+    except InvalidModelError as exc:
+        bound = exc.details.get("bound", {})
+        return Misfit(str(exc.details.get("field", "handle")), exc.message, tuple(bound.items()))
+    return None
 
 
 def _arm(an: Anthropometry, wrist: Vec, posture: Posture) -> Arm:
@@ -431,7 +466,7 @@ def _check_clearance(segs: tuple[Segment, ...], R: float, delta: float) -> None:
         over = R + (s.r_start + t[:, 0] * (s.r_end - s.r_start)) - np.hypot(p[:, 0], p[:, 2])
         if over.max() > delta + 1e-6:
             raise InvalidModelError(f"segment {s.name} would overlap the handle by {over.max():.2f} mm "
-                                    f"(allowed {delta} mm)", stage="geometry")
+                                    f"(allowed {delta} mm)", stage="geometry", field=DIAMETER)
 
 
 def palm_sdf(p: NDArray[np.float64], palm: Palm) -> NDArray[np.float64]:
@@ -462,7 +497,7 @@ def _check_self_overlap(segs: tuple[Segment, ...], palm: Palm) -> None:
         r = s.r_start + t[:, 0] * (s.r_end - s.r_start)
         if np.min(palm_sdf(p, palm) - r) < 0.0:
             raise InvalidModelError(f"{s.name} would run into the palm: the handle is too thin for this hand",
-                                    stage="geometry")
+                                    stage="geometry", field=DIAMETER)
         for j, o in enumerate(segs):
             if o.region == ARM or o.name == "palm" or digit[j] == digit[i]:
                 continue
@@ -470,7 +505,8 @@ def _check_self_overlap(segs: tuple[Segment, ...], palm: Palm) -> None:
             rq = o.r_start + t[:, 0] * (o.r_end - o.r_start)
             d = np.linalg.norm(p[:, None] - q[None], axis=2) - r[:, None] - rq[None]
             if d.min() < FINGER_GAP_MM - 1e-6:
-                raise InvalidModelError(f"{s.name} and {o.name} would overlap", stage="geometry")
+                raise InvalidModelError(f"{s.name} and {o.name} would overlap: this hand does not fit "
+                                        "this handle", stage="geometry", field=DIAMETER)
 
 
 def _landmark_targets(segs: tuple[Segment, ...], palm: Palm, arm: Arm) -> dict[str, tuple[Vec, int]]:
@@ -595,15 +631,46 @@ def _fuse_hand(lay: Layout, capsules_first: bool) -> list[tuple[int, int]]:
     return hand
 
 
+def _outside(solids: list[tuple[int, int]], probes: dict[str, Vec]) -> list[str]:
+    """Names of the probe points that lie inside none of ``solids``."""
+    gmsh.model.occ.synchronize()
+    return [name for name, p in probes.items()
+            if not any(gmsh.model.isInside(d, t, list(p)) for d, t in solids if d == 3)]
+
+
 def _lost_tissue(hand: list[tuple[int, int]], lay: Layout) -> list[str]:
     """Hand segments whose tissue is missing from the fused ``hand``: the midpoint of each
     segment axis (palm: of the wrist and knuckle centres) must lie inside one of its solids."""
-    occ = gmsh.model.occ
-    occ.synchronize()
     probes = {"palm": 0.5 * (lay.palm.wrist_centre + lay.palm.knuckle_centre)}
     probes.update({s.name: 0.5 * (s.start + s.end) for s in lay.segments if s.region == HAND and s.name != "palm"})
-    return [name for name, p in probes.items()
-            if not any(gmsh.model.isInside(d, t, list(p)) for d, t in hand if d == 3)]
+    return _outside(hand, probes)
+
+
+def _fuse_arm(lay: Layout, elbow_first: bool) -> list[tuple[int, int]]:
+    """Fuse the arm tissue: the forearm loft (wrist ellipse to elbow circle), the elbow sphere
+    and the cone from the elbow to the shoulder cut.
+
+    With ``elbow_first`` the sphere and the cone are fused into one solid before the loft is
+    added: the same solid, reached by another sequence of booleans.
+    """
+    occ = gmsh.model.occ
+    arm, w = lay.arm, lay.palm.wrist_centre
+    w3 = _ellipse_wire(w, lay.palm.wrist_semi_axes, [0.0, 0.0, 1.0])
+    start_dir = _unit(np.array([0, 1.0, 0]) - arm.forearm_dir[1] * arm.forearm_dir)   # matches the ellipse's
+    w4 = occ.addCurveLoop([occ.addCircle(*arm.elbow, arm.elbow_radius, zAxis=list(arm.forearm_dir),
+                                         xAxis=list(start_dir))])
+    fore = list(occ.addThruSections([w3, w4], makeSolid=True, makeRuled=False))
+    rest = [(3, occ.addSphere(*arm.elbow, arm.elbow_radius)),
+            (3, occ.addCone(*arm.elbow, *(arm.top - arm.elbow), arm.elbow_radius, arm.top_radius))]
+    if elbow_first:
+        rest, _ = occ.fuse(rest[:1], rest[1:])
+    arm_v, _ = occ.fuse(fore, rest)
+    return arm_v
+
+
+def _lost_arm_tissue(arm_v: list[tuple[int, int]], lay: Layout) -> list[str]:
+    """Arm segments (forearm, upper arm, shoulder) whose axis midpoint is outside ``arm_v``."""
+    return _outside(arm_v, {s.name: 0.5 * (s.start + s.end) for s in lay.segments if s.region == ARM})
 
 
 def build_occ(lay: Layout) -> OccModel:
@@ -615,7 +682,6 @@ def build_occ(lay: Layout) -> OccModel:
     _check_bones_disjoint(bone_tags)
 
     palm = lay.palm
-    z = [0.0, 0.0, 1.0]
     hand = _fuse_hand(lay, capsules_first=False)
     lost = _lost_tissue(hand, lay)
     if lost:
@@ -634,15 +700,17 @@ def build_occ(lay: Layout) -> OccModel:
     if len(hand) != 1:
         raise InvalidModelError(f"hand tissue is {len(hand)} disconnected bodies", stage="geometry")
 
-    arm = lay.arm
-    w3 = _ellipse_wire(w, palm.wrist_semi_axes, z)
-    start_dir = _unit(np.array([0, 1.0, 0]) - arm.forearm_dir[1] * arm.forearm_dir)   # matches the ellipse's
-    w4 = occ.addCurveLoop([occ.addCircle(*arm.elbow, arm.elbow_radius, zAxis=list(arm.forearm_dir),
-                                         xAxis=list(start_dir))])
-    fore = occ.addThruSections([w3, w4], makeSolid=True, makeRuled=False)
-    elbow = occ.addSphere(*arm.elbow, arm.elbow_radius)
-    upper = occ.addCone(*arm.elbow, *(arm.top - arm.elbow), arm.elbow_radius, arm.top_radius)
-    arm_v, _ = occ.fuse(list(fore), [(3, elbow), (3, upper)])
+    arm_v = _fuse_arm(lay, elbow_first=False)
+    lost = _lost_arm_tissue(arm_v, lay)
+    if lost:
+        # The one-shot fuse can drop the upper-arm cone without an error at some postures (e.g.
+        # shoulder abduction 20 or 45 deg; docs/geometry.md, "Fusing the arm"); fusing the elbow
+        # sphere and the cone first gives the same solid.
+        occ.remove(arm_v, recursive=True)
+        arm_v = _fuse_arm(lay, elbow_first=True)
+        lost = _lost_arm_tissue(arm_v, lay)
+        if lost:
+            raise MeshingError(f"fusing the arm tissue lost {', '.join(lost)}", stage="mesh")
     if len(arm_v) != 1:
         raise InvalidModelError(f"arm tissue is {len(arm_v)} bodies", stage="geometry")
 

@@ -10,7 +10,8 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, ValidationInfo, field_validator, model_validator
+from pydantic_core import InitErrorDetails, PydanticCustomError
 
 from solver import parameters
 from solver.handarm import BONES
@@ -39,15 +40,26 @@ class _Strict(BaseModel):
 class Handle(_Strict):
     """Cylindrical handle, both ends fixed (rigid analytic cylinder, MODEL.md 1)."""
 
-    diameter_mm: float = Field(40.0, ge=25.0, le=60.0, description="Handle diameter (ISO 10819: 40 mm)")
-    length_mm: float = Field(150.0, ge=100.0, le=300.0, description="Handle length (ISO 10819: 150 mm)")
+    diameter_mm: float = Field(
+        40.0, ge=25.0, le=60.0,
+        description="Handle diameter (ISO 10819: 40 mm). Long hands do not fit the thinnest handles (their "
+                    "fingertips would reach the thumb or the palm; e.g. a 225 x 88.3 mm hand needs more than 30 mm): "
+                    "refused naming this field")
+    length_mm: float = Field(
+        150.0, ge=100.0, le=300.0,
+        description="Handle length (ISO 10819: 150 mm). It must be at least the hand's extent along the handle, "
+                    "which grows with the hand breadth (105.4 mm for the default hand, 84 to 125 mm over the "
+                    "accepted hands); a shorter handle is refused naming this field and the length needed")
 
 
 class HandSize(_Strict):
     """Hand anthropometry; defaults are the ANSUR II (2012) adult male means (MODEL.md appendix)."""
 
     hand_length_mm: float = Field(193.3, ge=160.0, le=225.0)
-    hand_breadth_mm: float = Field(88.3, ge=70.0, le=105.0)
+    hand_breadth_mm: float = Field(
+        88.3, ge=70.0, le=105.0,
+        description="Hand breadth. Broad, short hands (e.g. 160 x 100 or 105 mm) whose thumb metacarpal cannot "
+                    "reach the handle are refused naming this field")
 
 
 class Posture(_Strict):
@@ -220,6 +232,32 @@ class SimulationRequest(_Strict):
             raise ValueError("harmonic settings are given but 'harmonic' is not in analyses; "
                              'add it ("analyses": ["grip", "harmonic"]) or leave the settings out')
         return harmonic
+
+    @model_validator(mode="after")
+    def _hand_fits_the_handle(self) -> "SimulationRequest":
+        """Refuse a hand and handle the model cannot lay out, naming the field to change.
+
+        Each field's range alone lets through combinations the geometry cannot build (a 100 mm
+        handle is shorter than the default hand's 105 mm extent along it; a long hand's
+        fingertips reach its thumb round a 25 mm handle; a 160 x 105 mm hand's thumb cannot reach
+        any handle): those would be queued, then fail in the solver's geometry stage.
+        ``solver.geometry.handle_misfit``
+        runs the same layout checks (cached; the posture plays no part), docs/geometry.md,
+        "Which hands fit which handles".
+        """
+        from solver.geometry import handle_misfit  # solver.geometry imports this module
+
+        misfit = handle_misfit(self.hand, self.handle)
+        if misfit is None:
+            return self
+        loc = tuple(misfit.field.split("."))
+        value: object = self
+        for part in loc:
+            value = getattr(value, part)
+        error = PydanticCustomError("hand_does_not_fit", misfit.message.replace("{", "(").replace("}", ")"),
+                                    dict(misfit.bound) or None)
+        raise ValidationError.from_exception_data(type(self).__name__,
+                                                  [InitErrorDetails(type=error, loc=loc, input=value)])
 
     def parameters(self) -> parameters.Parameters:
         return parameters.resolve(self.materials.parameter_set, self.materials.overrides)

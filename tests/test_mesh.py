@@ -410,3 +410,48 @@ def test_thin_handles_mesh_at_coarse(hand, diameter):
     assert 7000 < len(m.nodes) < 10000
     assert tet10_jacobians(m.nodes, m.tets).min() > 0
     assert (radial(m.nodes) - m.handle.radius_m).min() >= -m.interference_m - 2e-5
+
+
+def _arm_tissue_probes(lay) -> dict[str, np.ndarray]:
+    """A point in each arm segment's tissue, outside its bone (0.35 r): the mid-axis point moved
+    by 0.7 of the mean radius normal to the axis (none of the arm axes runs along x)."""
+    out = {}
+    for s in lay.segments:
+        if s.region == geo.ARM:
+            normal = np.cross(s.end - s.start, [1.0, 0.0, 0.0])
+            out[s.name] = 0.5 * (s.start + s.end) + 0.35 * (s.r_start + s.r_end) * normal / np.linalg.norm(normal)
+    return out
+
+
+@pytest.mark.parametrize("posture", [Posture(), Posture(shoulder_abduction_deg=45.0),
+                                     Posture(shoulder_abduction_deg=20.0),
+                                     Posture(shoulder_abduction_deg=35.0, elbow_flexion_deg=60.0, wrist_flexion_deg=-30.0,
+                                             wrist_deviation_deg=10.0)])
+def test_arm_tissue_keeps_the_upper_arm(posture):
+    """At some postures (abduction 45 or 20 deg with elbow 90, ...) OCC's one-shot fuse of the
+    forearm loft, elbow sphere and upper-arm cone silently dropped the cone, so the humerus and
+    shoulder bones cut open the skin ("tissue boundary has 18 closed surfaces, expected 20");
+    build_occ must detect that and fuse the sphere and cone first."""
+    lay = geo.layout(anthropometry(HandSize()), Handle(), posture, 0.5)
+    gmsh.initialize(readConfigFiles=False)
+    try:
+        gmsh.option.setNumber("General.Terminal", 0)
+        model = geo.build_occ(lay)
+        volume = gmsh.model.occ.getMass(3, model.arm_volume)
+        outside = [name for name, p in _arm_tissue_probes(lay).items()
+                   if not gmsh.model.isInside(3, model.arm_volume, list(p))]
+    finally:
+        gmsh.finalize()
+    assert outside == []
+    assert volume > 2.5e6     # mm^3 with the bones cut out; the cone alone is some 2e6
+
+
+@pytest.mark.slow
+def test_slenderest_hand_meshes_at_coarse():
+    """A 225 x 70 mm hand on the default handle: the first five gmsh attempts fail with "PLC
+    Error" at coarse, the sixth (algorithm 5, size x0.8) meshes (about 15 s)."""
+    m = build_mesh(HandSize(hand_length_mm=225.0, hand_breadth_mm=70.0), Handle(), Posture(), "coarse")
+    assert m.info["gmsh_attempt"] == "algorithm 5, size factor 0.8"
+    assert [b.name for b in m.bones] == list(BONES)
+    assert tet10_jacobians(m.nodes, m.tets).min() > 0
+    assert (radial(m.nodes) - m.handle.radius_m).min() >= -m.interference_m - 2e-5
