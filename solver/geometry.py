@@ -9,6 +9,7 @@ into OCC solids (hand tissue, arm tissue, bones) in the current gmsh model. The 
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -673,6 +674,26 @@ def _lost_arm_tissue(arm_v: list[tuple[int, int]], lay: Layout) -> list[str]:
     return _outside(arm_v, {s.name: 0.5 * (s.start + s.end) for s in lay.segments if s.region == ARM})
 
 
+def _fuse_checked(fuse: Callable[[bool], list[tuple[int, int]]],
+                  lost_in: Callable[[list[tuple[int, int]]], list[str]], tissue: str) -> list[tuple[int, int]]:
+    """``fuse(False)``, or ``fuse(True)`` when ``lost_in`` finds parts missing from its solids.
+
+    OCC's one-shot fuse can drop a part without an error: a digit when the palm's knuckle face
+    cuts the circle where a proximal phalanx's MCP sphere meets its cylinder just short of its
+    distal-most point (docs/geometry.md, "Fusing the hand"), the upper-arm cone at some postures
+    (shoulder abduction 20 or 45 deg; "Fusing the arm"). ``fuse(True)`` reaches the same solid by
+    another sequence of booleans; if it too loses a part, meshing fails naming it.
+    """
+    solids = fuse(False)
+    if lost_in(solids):
+        gmsh.model.occ.remove(solids, recursive=True)
+        solids = fuse(True)
+        lost = lost_in(solids)
+        if lost:
+            raise MeshingError(f"fusing the {tissue} tissue lost {', '.join(lost)}", stage="mesh")
+    return solids
+
+
 def build_occ(lay: Layout) -> OccModel:
     """Create hand tissue, arm tissue (sharing the wrist face) with the bones cut out."""
     occ = gmsh.model.occ
@@ -682,35 +703,16 @@ def build_occ(lay: Layout) -> OccModel:
     _check_bones_disjoint(bone_tags)
 
     palm = lay.palm
-    hand = _fuse_hand(lay, capsules_first=False)
-    lost = _lost_tissue(hand, lay)
-    if lost:
-        # OCC's one-shot fuse can drop a digit without an error, e.g. when the palm's knuckle
-        # face cuts the circle where a proximal phalanx's MCP sphere meets its cylinder just
-        # short of its distal-most point (docs/geometry.md, "Fusing the hand"); fusing each
-        # capsule on its own first gives the same solid.
-        occ.remove(hand, recursive=True)
-        hand = _fuse_hand(lay, capsules_first=True)
-        lost = _lost_tissue(hand, lay)
-        if lost:
-            raise MeshingError(f"fusing the hand tissue lost {', '.join(lost)}", stage="mesh")
+    hand = _fuse_checked(lambda other: _fuse_hand(lay, capsules_first=other), lambda v: _lost_tissue(v, lay),
+                         "hand")
     w = palm.wrist_centre
     half = occ.addBox(w[0] - 500, w[1] - 500, w[2] - 1000, 1000, 1000, 1000)
     hand, _ = occ.intersect(hand, [(3, half)])
     if len(hand) != 1:
         raise InvalidModelError(f"hand tissue is {len(hand)} disconnected bodies", stage="geometry")
 
-    arm_v = _fuse_arm(lay, elbow_first=False)
-    lost = _lost_arm_tissue(arm_v, lay)
-    if lost:
-        # The one-shot fuse can drop the upper-arm cone without an error at some postures (e.g.
-        # shoulder abduction 20 or 45 deg; docs/geometry.md, "Fusing the arm"); fusing the elbow
-        # sphere and the cone first gives the same solid.
-        occ.remove(arm_v, recursive=True)
-        arm_v = _fuse_arm(lay, elbow_first=True)
-        lost = _lost_arm_tissue(arm_v, lay)
-        if lost:
-            raise MeshingError(f"fusing the arm tissue lost {', '.join(lost)}", stage="mesh")
+    arm_v = _fuse_checked(lambda other: _fuse_arm(lay, elbow_first=other), lambda v: _lost_arm_tissue(v, lay),
+                          "arm")
     if len(arm_v) != 1:
         raise InvalidModelError(f"arm tissue is {len(arm_v)} bodies", stage="geometry")
 
