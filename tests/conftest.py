@@ -128,16 +128,17 @@ def background_result(request: pytest.FixtureRequest) -> Any:
     return future.result()
 
 
-def in_subprocess(work: Callable[[], T]) -> T:
+def in_subprocess(work: Callable[[], T], niceness: int = 0) -> T:
     """``work()`` in a fresh Python process (spawned, daemonic), its return value pickled back.
 
     Solver work there runs beside the session's own without sharing its interpreter lock; an
-    aborted session does not wait for it.
+    aborted session does not wait for it. ``niceness`` (os.nice) lets work that is needed late
+    yield the cores to what is needed early or has a time limit (ccx's run).
     ``work`` must be importable by name (a module-level function). A failure is re-raised
     as a ``RuntimeError`` carrying the child's traceback."""
     context = multiprocessing.get_context("spawn")
     receiver, sender = context.Pipe(duplex=False)
-    child = context.Process(target=_send_outcome, args=(sender, work), daemon=True, name="background")
+    child = context.Process(target=_send_outcome, args=(sender, work, niceness), daemon=True, name="background")
     child.start()
     sender.close()
     try:
@@ -151,7 +152,8 @@ def in_subprocess(work: Callable[[], T]) -> T:
     return outcome
 
 
-def _send_outcome(sender: Connection, work: Callable[[], Any]) -> None:
+def _send_outcome(sender: Connection, work: Callable[[], Any], niceness: int) -> None:
+    os.nice(niceness)
     try:
         outcome = (True, work())
     except BaseException:

@@ -133,6 +133,12 @@ mesh at 20 N, in two shares of about equal cost (with one thread each the fine g
 the default 20 N grip 150 s, 2026-12-21)."""
 
 
+MESH_STUDY_NICENESS = 10
+"""The mesh study yields the cores to the session and to ccx's cross-check, whose run has a time
+limit (30 min) and which, at an equal share of four processes on two cores, came within minutes of
+it on a slower host (2026-12-21); the tests that read its results run last (conftest)."""
+
+
 def _grips(runs: tuple[tuple[str, float], ...]) -> dict[tuple[str, float], GripResult]:
     """The grip result of each (resolution, force)."""
     return {(res, force): pipeline.run(_request(force, res)).result.grip for res, force in runs}
@@ -142,7 +148,8 @@ def start_in_background(workdir: Path) -> dict[tuple[str, float], GripResult]:
     """The mesh study's five grips, in two processes of their own (so that both cores work on it
     to its end), started by conftest as the session begins, beside the other tests."""
     with ThreadPoolExecutor(len(MESH_STUDY)) as pool:
-        shares = list(pool.map(in_subprocess, [partial(_grips, runs) for runs in MESH_STUDY]))
+        shares = list(pool.map(partial(in_subprocess, niceness=MESH_STUDY_NICENESS),
+                               [partial(_grips, runs) for runs in MESH_STUDY]))
     return {run: grip for share in shares for run, grip in share.items()}
 
 
