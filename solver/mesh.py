@@ -144,8 +144,9 @@ class RawMesh:
 MESH_ATTEMPTS = ((6, 1.0), (5, 1.0), (6, 0.9), (1, 0.9), (6, 0.8), (5, 0.8))
 """(gmsh 2-D algorithm, size factor) tried in turn: a coarse surface mesh of the thin fingers
 can self-intersect ('PLC Error'), which another surface algorithm or a slightly finer size avoids.
-The last, (5, 0.8), is what the slenderest accepted hand (225 x 70 mm) on a 40 mm handle needs at
-coarse: the five before it all fail there (docs/geometry.md, "Corners of the request space")."""
+The last, (5, 0.8), is for the slenderest accepted hand (225 x 70 mm) on a 40 mm handle at coarse:
+in one run the five before it all failed there, in another (6, 0.8) meshed; gmsh's outcome varies
+between runs (docs/geometry.md, "Corners of the request space")."""
 
 
 def _gmsh_mesh(lay: geo.Layout, sizes: Sizes, resolution: str) -> RawMesh:

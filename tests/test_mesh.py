@@ -448,10 +448,11 @@ def test_arm_tissue_keeps_the_upper_arm(posture):
 
 @pytest.mark.slow
 def test_slenderest_hand_meshes_at_coarse():
-    """A 225 x 70 mm hand on the default handle: the first five gmsh attempts fail with "PLC
-    Error" at coarse, the sixth (algorithm 5, size x0.8) meshes (about 15 s)."""
+    """A 225 x 70 mm hand on the default handle meshes at coarse (about 15 s). Which attempt
+    succeeds varies between runs of gmsh: on 2026-12-21 the first five failed with "PLC Error"
+    in one run and the fifth (algorithm 6, size x0.8) meshed in a fresh clone's."""
     m = build_mesh(HandSize(hand_length_mm=225.0, hand_breadth_mm=70.0), Handle(), Posture(), "coarse")
-    assert m.info["gmsh_attempt"] == "algorithm 5, size factor 0.8"
+    assert m.info["gmsh_attempt"].endswith("size factor 0.8"), m.info["gmsh_attempt"]
     assert [b.name for b in m.bones] == list(BONES)
     assert tet10_jacobians(m.nodes, m.tets).min() > 0
     assert (radial(m.nodes) - m.handle.radius_m).min() >= -m.interference_m - 2e-5
