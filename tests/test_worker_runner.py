@@ -258,3 +258,4 @@ def test_an_error_while_the_solver_is_imported_ends_the_attempt(store: Store, se
     assert run_job(job.id, settings, store) is None
     done = store.get(job.id)
     assert (done.status, done.attempts, done.error["type"], done.lease_owner) == ("failed", 1, kind, None)
+    assert done.error["stage"] == "start"

@@ -80,7 +80,7 @@ class ProgressReporter:
 
     def __init__(self, store: Store, job_id: str, owner: str, lease_s: float, keeper: LeaseKeeper) -> None:
         self.store, self.job_id, self.owner, self.lease_s, self.keeper = store, job_id, owner, lease_s, keeper
-        self.stage = "queued"
+        self.stage = "start"  # before the solver's first stage: its import, the request's validation
         self.lease_lost = False
         self._last_write = 0.0
 
