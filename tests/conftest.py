@@ -15,8 +15,9 @@ collection ends, if a selected test uses that fixture, and those tests moved to 
 session, so the work overlaps the rest of the suite; the fixture takes the outcome with
 ``background_result(request)``, which waits for it and re-raises what it raised. The ccx
 cross-check (about seven minutes, mostly ccx's SPOOLES on one core) and the grip's mesh study
-(the default mesh at Table 4's forces and the fine mesh at 20 N, about 17 minutes of one core,
-split over two processes) run so, each in processes of their own through ``in_subprocess``.
+(the fine and the default mesh at 20 N, the coarse mesh at Table 4's forces: about 10 minutes of
+one core on a fast host, split over two processes) run so, each in processes of their own through
+``in_subprocess``.
 
 Threads: the session runs three to five CPU-bound processes at once on a machine of a few
 cores (this one, the background work's, ccx, workers), so every BLAS, MKL and OpenMP pool is set

@@ -127,10 +127,13 @@ BACKGROUND_FIXTURE = "mesh_study"
 """The fixture that takes ``start_in_background``'s outcome (conftest)."""
 
 TABLE4_FORCES_N = (5.0, 10.0, 20.0, 40.0)
-MESH_STUDY = ((("fine", 20.0), ("default", 5.0)), (("default", 10.0), ("default", 20.0), ("default", 40.0)))
-"""The mesh study's grips (resolution, force): the default mesh at Table 4's forces and the fine
-mesh at 20 N, in two shares of about equal cost (with one thread each the fine grip took 385 s,
-the default 20 N grip 150 s, 2026-12-21)."""
+MESH_STUDY = ((("fine", 20.0),), (("default", 20.0),) + tuple(("coarse", f) for f in TABLE4_FORCES_N))
+"""The mesh study's grips (resolution, force): the fine and the default mesh at 20 N, Table 4's
+held-out force, and the coarse mesh at Table 4's forces, in two shares of about equal cost (with
+one thread each, on a slower host, 2026-12-22: the fine grip about 670 s, the default 260 s, a
+coarse one 35 s). Until 2026-12-22 the force sweep ran on the default mesh, 13 minutes of one
+core more, which took the suite to 30 minutes on that host; the default mesh's Table 4 is the
+validation report's (docs/validation.md)."""
 
 
 MESH_STUDY_NICENESS = 10
@@ -159,16 +162,24 @@ def mesh_study(request) -> dict[tuple[str, float], GripResult]:
 
 
 @pytest.fixture(scope="module")
-def default_sweep(mesh_study) -> dict[float, GripResult]:
-    return {force: mesh_study["default", force] for force in TABLE4_FORCES_N}
+def force_sweep(mesh_study) -> dict[float, GripResult]:
+    """The coarse grips at Table 4's forces."""
+    return {force: mesh_study["coarse", force] for force in TABLE4_FORCES_N}
+
+
+@pytest.fixture(scope="module")
+def default_20n(mesh_study) -> GripResult:
+    return mesh_study["default", 20.0]
 
 
 @pytest.mark.slow
-def test_default_mesh_peaks_rise_with_force(default_sweep):
-    """Issue 2 on the default mesh, where a finger's contact patch spans tens of faces: every
-    finger's peak pressure rises with the grip force (5, 10, 20, 40 N) and is of Table 4's
-    order, tens to hundreds of kPa."""
-    peaks = _peaks(default_sweep)
+def test_peaks_rise_with_force(force_sweep):
+    """Issue 2: every finger's peak pressure rises with the grip force (5, 10, 20, 40 N) and is
+    of Table 4's order, tens to hundreds of kPa. Measured 2026-12-22 (model 0.6.1,
+    havsim2026_pressure v3, coarse), index / middle / ring / little: 59.5 / 25.6 / 31.6 / 17.6,
+    107 / 48.9 / 55.8 / 38.4, 161 / 77.6 / 87.1 / 70.6, 248 / 145 / 155 / 129 kPa; the default
+    mesh's are in docs/validation.md."""
+    peaks = _peaks(force_sweep)
     for finger in FINGERS:
         series = [peaks[f][finger] for f in sorted(peaks)]
         assert all(b > a for a, b in zip(series, series[1:])), (finger, series)
@@ -176,27 +187,28 @@ def test_default_mesh_peaks_rise_with_force(default_sweep):
 
 
 @pytest.mark.slow
-def test_default_mesh_peaks_highest_under_index_and_middle(default_sweep):
-    """Table 4's ordering in the paper's model on the default mesh: at every force the highest
-    peak is under the index or the middle finger. Measured 2026-12-14 (model 0.5.0, havsim2026),
-    index / middle / ring / little: 31.9 / 33.2 / 32.9 / 21.0, 53.5 / 48.3 / 38.8 / 28.0, 78.7 /
-    63.1 / 50.9 / 43.3, 129.5 / 108.9 / 78.9 / 67.7 kPa at 5, 10, 20, 40 N; 2026-12-20 with
-    havsim2026_pressure v2: 68 / 50 / 54 / 42, 113 / 95 / 83 / 64, 185 / 157 / 119 / 92, 315 / 281 /
-    200 / 177; with v3: 75 / 51 / 54 / 40, 130 / 103 / 88 / 63, 221 / 187 / 130 / 108, 370 / 334 /
-    230 / 211 (docs/validation.md). With the plain tetra10 of
-    model 0.4 the ring finger was highest at 10 N (66.7 against the index's 60.9 kPa)."""
-    for force, p in _peaks(default_sweep).items():
+def test_peaks_highest_under_index_and_middle(force_sweep, default_20n):
+    """Table 4's ordering in the paper's model: at every force the highest peak is under the
+    index or the middle finger, on the coarse mesh at 5 to 40 N and on the default mesh at 20 N.
+    On the default mesh, measured 2026-12-14 (model 0.5.0, havsim2026), index / middle / ring /
+    little: 31.9 / 33.2 / 32.9 / 21.0, 53.5 / 48.3 / 38.8 / 28.0, 78.7 / 63.1 / 50.9 / 43.3, 129.5
+    / 108.9 / 78.9 / 67.7 kPa at 5, 10, 20, 40 N; 2026-12-20 with havsim2026_pressure v2: 68 / 50
+    / 54 / 42, 113 / 95 / 83 / 64, 185 / 157 / 119 / 92, 315 / 281 / 200 / 177; with v3: 75 / 51 /
+    54 / 40, 130 / 103 / 88 / 63, 221 / 187 / 130 / 108, 370 / 334 / 230 / 211 (docs/validation.md).
+    With the plain tetra10 of model 0.4 the ring finger was highest at 10 N on the default mesh
+    (66.7 against the index's 60.9 kPa)."""
+    for force, p in {**_peaks(force_sweep), "default 20 N": _peaks({20.0: default_20n})[20.0]}.items():
         assert max(p, key=p.get) in ("index", "middle"), (force, p)
 
 
 @pytest.mark.slow
-def test_default_mesh_sensor_peaks_rise_with_force_highest_under_index_and_middle(default_sweep):
+def test_sensor_peaks_rise_with_force_highest_under_index_and_middle(force_sweep):
     """Read as a 6 mm pressure sensor reads it (``sensor_peak_pressure_kpa``, the measure that
     converges with the mesh, docs/grip.md): every finger's peak rises with the grip force and the
     index or middle finger's is the highest; the sensor reads less than the point peak (not a
     bound in general, the sampled quadratic field can exceed its quadrature-point values, but
     far below it here where the patches are several mm)."""
-    sensor, point = _peaks(default_sweep, "sensor_peak_pressure_kpa"), _peaks(default_sweep)
+    sensor, point = _peaks(force_sweep, "sensor_peak_pressure_kpa"), _peaks(force_sweep)
     for finger in FINGERS:
         series = [sensor[f][finger] for f in sorted(sensor)]
         assert all(b > a for a, b in zip(series, series[1:])), (finger, series)
@@ -217,7 +229,7 @@ def _fine_to_default(fine: GripResult, default: GripResult, measure: str) -> dic
 
 
 @pytest.mark.slow
-def test_default_and_fine_meshes_agree_on_the_sensor_peaks(default_sweep, fine_20n):
+def test_default_and_fine_meshes_agree_on_the_sensor_peaks(default_20n, fine_20n):
     """Issue 2's mesh convergence at 20 N (the held-out row of Table 4), read as a 6 mm sensor
     reads it: every finger's ``sensor_peak_pressure_kpa`` on the fine mesh (108,747 dofs) within
     10 % of the default mesh's, both grips with the contact converged. Measured 2026-12-20
@@ -225,9 +237,8 @@ def test_default_and_fine_meshes_agree_on_the_sensor_peaks(default_sweep, fine_2
     70 / 57 kPa, fine 120 / 95 / 69 / 54 (+6.4 / -1.0 / -2.1 / -5.1 %), the fine grip 67
     iterations; with v3 default 121 / 102 / 72 / 58, fine 131 / 100 / 70 / 55 (+8.3 / -1.2 / -2.4
     / -4.8 %). At 30 N v3's index finger misses by +11.7 % (docs/validation.md, docs/grip.md)."""
-    default = default_sweep[20.0]
-    assert fine_20n.contact_converged and default.contact_converged
-    for finger, ratio in _fine_to_default(fine_20n, default, "sensor_peak_pressure_kpa").items():
+    assert fine_20n.contact_converged and default_20n.contact_converged
+    for finger, ratio in _fine_to_default(fine_20n, default_20n, "sensor_peak_pressure_kpa").items():
         assert ratio == pytest.approx(1.0, abs=0.10), (finger, ratio)
 
 
@@ -237,11 +248,11 @@ def test_default_and_fine_meshes_agree_on_the_sensor_peaks(default_sweep, fine_2
                    "point peaks at 20 N are 11.8 and 15.1 % lower on the fine mesh (default 221 / 187 / 130 / "
                    "108 kPa, fine 195 / 183 / 130 / 92: -11.8 / -2.2 / -0.8 / -15.1 %, 2026-12-20; v2: -7.5 / "
                    "-2.4 / -6.4 / -11.0 %); with havsim2026 all four were within 7 % (docs/grip.md)")
-def test_default_and_fine_meshes_agree_on_the_face_peaks(default_sweep, fine_20n):
+def test_default_and_fine_meshes_agree_on_the_face_peaks(default_20n, fine_20n):
     """Issue 2's criterion on the point peak (``max_pressure_kpa``, the measure of Table 4):
     every finger's within 10 % between the fine and the default mesh at 20 N. With the plain
     tetra10 of model 0.4 the 30 N peaks differed by up to 32 % (docs/grip.md)."""
-    for finger, ratio in _fine_to_default(fine_20n, default_sweep[20.0], "max_pressure_kpa").items():
+    for finger, ratio in _fine_to_default(fine_20n, default_20n, "max_pressure_kpa").items():
         assert ratio == pytest.approx(1.0, abs=0.10), (finger, ratio)
 
 
@@ -302,22 +313,25 @@ def test_grip_converges_in_few_newton_iterations(gripped):
 
 
 @pytest.mark.slow
-def test_default_mesh_grip_converges_without_wasted_attempts(default_sweep):
+def test_mesh_study_grips_converge_without_wasted_attempts(mesh_study):
     """On the default mesh the compressed palmar skin once held the Newton in limit cycles (385
     iterations with cut-backs at 30 N with a bare St Venant-Kirchhoff membrane); with the
-    tension-field skin (docs/elements.md) every grip of 5 to 40 N converges in about as many
-    iterations as the coarse mesh, every load step ending on its criteria, and the fingers on
-    their Table 1 shares. Measured 2026-12-14 (model 0.5.0, havsim2026): 63 / 59 / 66 / 79
-    iterations at 5 / 10 / 20 / 40 N, 4 to 6 augmentation solves each, no cut-back (the coarse
-    30 N grip: 61 to 62); 2026-12-20 with havsim2026_pressure v2: 63 / 63 / 66 / 65; with v3:
-    66 / 66 / 73 / 126, the 40 N grip's first step (0.25, 10 N) failing after 40 iterations and
-    cut back to 0.125. Since the first step carries at most 7.5 N (``GripSolver._load_schedule``,
-    2026-12-21) the 40 N grip starts at 0.125: 83 iterations, the same peaks to 0.01 %. The bound
-    is on every iteration done (``newton_iterations``), so a 40-iteration failed attempt breaks it."""
+    tension-field skin (docs/elements.md) every grip of the mesh study (coarse 5 to 40 N, default
+    and fine 20 N) converges in about as many iterations as the coarse 30 N grip, every load step
+    ending on its criteria, and the fingers on their Table 1 shares. Measured on the default mesh
+    2026-12-14 (model 0.5.0, havsim2026): 63 / 59 / 66 / 79 iterations at 5 / 10 / 20 / 40 N, 4 to
+    6 augmentation solves each, no cut-back (the coarse 30 N grip: 61 to 62); 2026-12-20 with
+    havsim2026_pressure v2: 63 / 63 / 66 / 65; with v3: 66 / 66 / 73 / 126, the 40 N grip's first
+    step (0.25, 10 N) failing after 40 iterations and cut back to 0.125. Since the first step
+    carries at most 7.5 N (``GripSolver._load_schedule``, 2026-12-21) the default 40 N grip starts
+    at 0.125: 83 iterations. 2026-12-22 (model 0.6.1, v3): coarse 48 / 65 / 61 / 67 at 5 / 10 / 20
+    / 40 N. The bound is on every iteration done (``newton_iterations``), so a 40-iteration failed
+    attempt breaks it."""
     tol = GripSettings().force_tol_n
-    for force, g in default_sweep.items():
-        assert g.newton_iterations <= 95, (force, [(s.load_factor, s.iterations, s.cutbacks) for s in g.load_steps])
-        assert all(s.residual_norm <= tol for s in g.load_steps), (force, g.load_steps)
+    for (resolution, force), g in mesh_study.items():
+        steps = [(s.load_factor, s.iterations, s.cutbacks) for s in g.load_steps]
+        assert g.newton_iterations <= 95, (resolution, force, steps)
+        assert all(s.residual_norm <= tol for s in g.load_steps), (resolution, force, g.load_steps)
         forces = [g.fingers[f].contact_force_n for f in FINGERS]
         np.testing.assert_allclose(forces, ALPHA * force, rtol=2e-3)
 
