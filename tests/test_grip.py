@@ -247,7 +247,10 @@ def test_default_and_fine_meshes_agree_on_the_sensor_peaks(default_20n, fine_20n
                    reason="with havsim2026_pressure v3's strain-stiffening pads the index and little fingers' "
                    "point peaks at 20 N are 11.8 and 15.1 % lower on the fine mesh (default 221 / 187 / 130 / "
                    "108 kPa, fine 195 / 183 / 130 / 92: -11.8 / -2.2 / -0.8 / -15.1 %, 2026-12-20; v2: -7.5 / "
-                   "-2.4 / -6.4 / -11.0 %); with havsim2026 all four were within 7 % (docs/grip.md)")
+                   "-2.4 / -6.4 / -11.0 %); with havsim2026 all four were within 7 %. The default mesh with its pads or "
+                   "whole fingers refined to the fine mesh's 2.4 mm keeps the index finger's 221 / 233 kPa: the "
+                   "drop is not the pads' resolution, and meshes one setting apart scatter by about 8 % "
+                   "(docs/grip.md, scripts/peak_mesh_variants.py)")
 def test_default_and_fine_meshes_agree_on_the_face_peaks(default_20n, fine_20n):
     """Issue 2's criterion on the point peak (``max_pressure_kpa``, the measure of Table 4):
     every finger's within 10 % between the fine and the default mesh at 20 N. With the plain
