@@ -248,9 +248,9 @@ def test_default_and_fine_meshes_agree_on_the_sensor_peaks(default_20n, fine_20n
                    "point peaks at 20 N are 11.8 and 15.1 % lower on the fine mesh (default 221 / 187 / 130 / "
                    "108 kPa, fine 195 / 183 / 130 / 92: -11.8 / -2.2 / -0.8 / -15.1 %, 2026-12-20; v2: -7.5 / "
                    "-2.4 / -6.4 / -11.0 %); with havsim2026 all four were within 7 %. The default mesh with its pads or "
-                   "whole fingers refined to the fine mesh's 2.4 mm keeps the index finger's 221 / 233 kPa: the "
-                   "drop is not the pads' resolution, and meshes one setting apart scatter by about 8 % "
-                   "(docs/grip.md, scripts/peak_mesh_variants.py)")
+                   "whole fingers refined to the fine mesh's 2.4 mm gives the index finger 221 / 233 kPa, the fine mesh "
+                   "with its pads at 1.7 mm 226: over eight meshes the face peak scatters by 10 to 15 % either way "
+                   "with no trend in the node count (docs/grip.md, scripts/peak_mesh_variants.py)")
 def test_default_and_fine_meshes_agree_on_the_face_peaks(default_20n, fine_20n):
     """Issue 2's criterion on the point peak (``max_pressure_kpa``, the measure of Table 4):
     every finger's within 10 % between the fine and the default mesh at 20 N. With the plain
