@@ -15,8 +15,8 @@ collection ends, if a selected test uses that fixture, and those tests moved to 
 session, so the work overlaps the rest of the suite; the fixture takes the outcome with
 ``background_result(request)``, which waits for it and re-raises what it raised. The ccx
 cross-check (about seven minutes, mostly ccx's SPOOLES on one core) and the grip's mesh study
-(the fine and the default mesh at 20 N, the coarse mesh at Table 4's forces: about 10 minutes of
-one core on a fast host, split over two processes) run so, each in processes of their own through
+(the fine and the default mesh at 20 N, the default mesh at 40 N, the coarse mesh at Table 4's
+forces: about 12 minutes of one core on a fast host, split over two processes) run so, each in processes of their own through
 ``in_subprocess``.
 
 Threads: the session runs three to five CPU-bound processes at once on a machine of a few

@@ -127,13 +127,14 @@ BACKGROUND_FIXTURE = "mesh_study"
 """The fixture that takes ``start_in_background``'s outcome (conftest)."""
 
 TABLE4_FORCES_N = (5.0, 10.0, 20.0, 40.0)
-MESH_STUDY = ((("fine", 20.0),), (("default", 20.0),) + tuple(("coarse", f) for f in TABLE4_FORCES_N))
+MESH_STUDY = ((("fine", 20.0),), (("default", 20.0), ("default", 40.0)) + tuple(("coarse", f) for f in TABLE4_FORCES_N))
 """The mesh study's grips (resolution, force): the fine and the default mesh at 20 N, Table 4's
-held-out force, and the coarse mesh at Table 4's forces, in two shares of about equal cost (with
-one thread each, on a slower host, 2026-12-22: the fine grip about 670 s, the default 260 s, a
-coarse one 35 s). Until 2026-12-22 the force sweep ran on the default mesh, 13 minutes of one
-core more, which took the suite to 30 minutes on that host; the default mesh's Table 4 is the
-validation report's (docs/validation.md)."""
+held-out force, the default mesh at 40 N (the grip whose first load step once failed) and the
+coarse mesh at Table 4's forces, in two shares of about equal cost (with one thread each, on a
+slower host, 2026-12-22: the fine grip about 670 s, a default one 260 to 300 s, a coarse one 35
+s). Until 2026-12-22 the force sweep ran on the default mesh, 8 minutes of one core more, which
+took the suite to 30 minutes on that host; the default mesh's Table 4 is the validation
+report's (docs/validation.md)."""
 
 
 MESH_STUDY_NICENESS = 10
@@ -172,24 +173,32 @@ def default_20n(mesh_study) -> GripResult:
     return mesh_study["default", 20.0]
 
 
-@pytest.mark.slow
-def test_peaks_rise_with_force(force_sweep):
-    """Issue 2: every finger's peak pressure rises with the grip force (5, 10, 20, 40 N) and is
-    of Table 4's order, tens to hundreds of kPa. Measured 2026-12-22 (model 0.6.1,
-    havsim2026_pressure v3, coarse), index / middle / ring / little: 59.5 / 25.6 / 31.6 / 17.6,
-    107 / 48.9 / 55.8 / 38.4, 161 / 77.6 / 87.1 / 70.6, 248 / 145 / 155 / 129 kPa; the default
-    mesh's are in docs/validation.md."""
-    peaks = _peaks(force_sweep)
-    for finger in FINGERS:
-        series = [peaks[f][finger] for f in sorted(peaks)]
-        assert all(b > a for a, b in zip(series, series[1:])), (finger, series)
-    assert all(10.0 < v < 2000.0 for p in peaks.values() for v in p.values()), peaks
+@pytest.fixture(scope="module")
+def default_sweep(mesh_study) -> dict[float, GripResult]:
+    """The default-mesh grips at 20 and 40 N."""
+    return {force: mesh_study["default", force] for force in (20.0, 40.0)}
 
 
 @pytest.mark.slow
-def test_peaks_highest_under_index_and_middle(force_sweep, default_20n):
+def test_peaks_rise_with_force(force_sweep, default_sweep):
+    """Issue 2: every finger's peak pressure rises with the grip force (coarse mesh: 5, 10, 20,
+    40 N; default mesh: 20, 40 N) and is of Table 4's order, tens to hundreds of kPa. Measured
+    2026-12-22 (model 0.6.1, havsim2026_pressure v3, coarse), index / middle / ring / little:
+    59.5 / 25.6 / 31.6 / 17.6, 107 / 48.9 / 55.8 / 38.4, 161 / 77.6 / 87.1 / 70.6, 248 / 145 /
+    155 / 129 kPa; the default mesh's are in docs/validation.md."""
+    for sweep in (force_sweep, default_sweep):
+        peaks = _peaks(sweep)
+        for finger in FINGERS:
+            series = [peaks[f][finger] for f in sorted(peaks)]
+            assert all(b > a for a, b in zip(series, series[1:])), (finger, series)
+        assert all(10.0 < v < 2000.0 for p in peaks.values() for v in p.values()), peaks
+
+
+@pytest.mark.slow
+def test_peaks_highest_under_index_and_middle(force_sweep, default_sweep):
     """Table 4's ordering in the paper's model: at every force the highest peak is under the
-    index or the middle finger, on the coarse mesh at 5 to 40 N and on the default mesh at 20 N.
+    index or the middle finger, on the coarse mesh at 5 to 40 N and on the default mesh at 20 and
+    40 N.
     On the default mesh, measured 2026-12-14 (model 0.5.0, havsim2026), index / middle / ring /
     little: 31.9 / 33.2 / 32.9 / 21.0, 53.5 / 48.3 / 38.8 / 28.0, 78.7 / 63.1 / 50.9 / 43.3, 129.5
     / 108.9 / 78.9 / 67.7 kPa at 5, 10, 20, 40 N; 2026-12-20 with havsim2026_pressure v2: 68 / 50
@@ -197,8 +206,9 @@ def test_peaks_highest_under_index_and_middle(force_sweep, default_20n):
     54 / 40, 130 / 103 / 88 / 63, 221 / 187 / 130 / 108, 370 / 334 / 230 / 211 (docs/validation.md).
     With the plain tetra10 of model 0.4 the ring finger was highest at 10 N on the default mesh
     (66.7 against the index's 60.9 kPa)."""
-    for force, p in {**_peaks(force_sweep), "default 20 N": _peaks({20.0: default_20n})[20.0]}.items():
-        assert max(p, key=p.get) in ("index", "middle"), (force, p)
+    for sweep in (force_sweep, default_sweep):
+        for force, p in _peaks(sweep).items():
+            assert max(p, key=p.get) in ("index", "middle"), (force, p)
 
 
 @pytest.mark.slow
@@ -320,7 +330,7 @@ def test_mesh_study_grips_converge_without_wasted_attempts(mesh_study):
     """On the default mesh the compressed palmar skin once held the Newton in limit cycles (385
     iterations with cut-backs at 30 N with a bare St Venant-Kirchhoff membrane); with the
     tension-field skin (docs/elements.md) every grip of the mesh study (coarse 5 to 40 N, default
-    and fine 20 N) converges in about as many iterations as the coarse 30 N grip, every load step
+    20 and 40 N, fine 20 N) converges in about as many iterations as the coarse 30 N grip, every load step
     ending on its criteria, and the fingers on their Table 1 shares. Measured on the default mesh
     2026-12-14 (model 0.5.0, havsim2026): 63 / 59 / 66 / 79 iterations at 5 / 10 / 20 / 40 N, 4 to
     6 augmentation solves each, no cut-back (the coarse 30 N grip: 61 to 62); 2026-12-20 with
