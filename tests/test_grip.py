@@ -169,11 +169,6 @@ def force_sweep(mesh_study) -> dict[float, GripResult]:
 
 
 @pytest.fixture(scope="module")
-def default_20n(mesh_study) -> GripResult:
-    return mesh_study["default", 20.0]
-
-
-@pytest.fixture(scope="module")
 def default_sweep(mesh_study) -> dict[float, GripResult]:
     """The default-mesh grips at 20 and 40 N."""
     return {force: mesh_study["default", force] for force in (20.0, 40.0)}
@@ -198,8 +193,7 @@ def test_peaks_rise_with_force(force_sweep, default_sweep):
 def test_peaks_highest_under_index_and_middle(force_sweep, default_sweep):
     """Table 4's ordering in the paper's model: at every force the highest peak is under the
     index or the middle finger, on the coarse mesh at 5 to 40 N and on the default mesh at 20 and
-    40 N.
-    On the default mesh, measured 2026-12-14 (model 0.5.0, havsim2026), index / middle / ring /
+    40 N. On the default mesh, measured 2026-12-14 (model 0.5.0, havsim2026), index / middle / ring /
     little: 31.9 / 33.2 / 32.9 / 21.0, 53.5 / 48.3 / 38.8 / 28.0, 78.7 / 63.1 / 50.9 / 43.3, 129.5
     / 108.9 / 78.9 / 67.7 kPa at 5, 10, 20, 40 N; 2026-12-20 with havsim2026_pressure v2: 68 / 50
     / 54 / 42, 113 / 95 / 83 / 64, 185 / 157 / 119 / 92, 315 / 281 / 200 / 177; with v3: 75 / 51 /
@@ -239,7 +233,7 @@ def _fine_to_default(fine: GripResult, default: GripResult, measure: str) -> dic
 
 
 @pytest.mark.slow
-def test_default_and_fine_meshes_agree_on_the_sensor_peaks(default_20n, fine_20n):
+def test_default_and_fine_meshes_agree_on_the_sensor_peaks(default_sweep, fine_20n):
     """Issue 2's mesh convergence at 20 N (the held-out row of Table 4), read as a 6 mm sensor
     reads it: every finger's ``sensor_peak_pressure_kpa`` on the fine mesh (108,747 dofs) within
     10 % of the default mesh's, both grips with the contact converged. Measured 2026-12-20
@@ -247,8 +241,9 @@ def test_default_and_fine_meshes_agree_on_the_sensor_peaks(default_20n, fine_20n
     70 / 57 kPa, fine 120 / 95 / 69 / 54 (+6.4 / -1.0 / -2.1 / -5.1 %), the fine grip 67
     iterations; with v3 default 121 / 102 / 72 / 58, fine 131 / 100 / 70 / 55 (+8.3 / -1.2 / -2.4
     / -4.8 %). At 30 N v3's index finger misses by +11.7 % (docs/validation.md, docs/grip.md)."""
-    assert fine_20n.contact_converged and default_20n.contact_converged
-    for finger, ratio in _fine_to_default(fine_20n, default_20n, "sensor_peak_pressure_kpa").items():
+    default = default_sweep[20.0]
+    assert fine_20n.contact_converged and default.contact_converged
+    for finger, ratio in _fine_to_default(fine_20n, default, "sensor_peak_pressure_kpa").items():
         assert ratio == pytest.approx(1.0, abs=0.10), (finger, ratio)
 
 
@@ -261,11 +256,11 @@ def test_default_and_fine_meshes_agree_on_the_sensor_peaks(default_20n, fine_20n
                    "whole fingers refined to the fine mesh's 2.4 mm gives the index finger 221 / 233 kPa, the fine mesh "
                    "with its pads at 1.7 mm 226: over eight meshes the face peak scatters by 10 to 15 % either way "
                    "with no trend in the node count (docs/grip.md, scripts/peak_mesh_variants.py)")
-def test_default_and_fine_meshes_agree_on_the_face_peaks(default_20n, fine_20n):
+def test_default_and_fine_meshes_agree_on_the_face_peaks(default_sweep, fine_20n):
     """Issue 2's criterion on the point peak (``max_pressure_kpa``, the measure of Table 4):
     every finger's within 10 % between the fine and the default mesh at 20 N. With the plain
     tetra10 of model 0.4 the 30 N peaks differed by up to 32 % (docs/grip.md)."""
-    for finger, ratio in _fine_to_default(fine_20n, default_20n, "max_pressure_kpa").items():
+    for finger, ratio in _fine_to_default(fine_20n, default_sweep[20.0], "max_pressure_kpa").items():
         assert ratio == pytest.approx(1.0, abs=0.10), (finger, ratio)
 
 
