@@ -28,7 +28,8 @@ docs/benchmarks.md): idle pool threads spin for the cores the others need. Fresh
 the whole suite with its set-up (2 cores, 2026-12-21): 27:01 with the mesh study in line, 24:17
 with it in one background process; later, one after the other, 26:37 so and 21:30 with one
 thread per process and the study in two processes. On a slower host (2026-12-22) pytest took
-30:14 with the study's force sweep on the default mesh and 17:20 with it on the coarse mesh.
+30:14 with the study's force sweep on the default mesh; with the sweep on the coarse mesh and the
+default mesh's 20 and 40 N grips kept, 11:46 (16:12 with set-up) on a quiet machine.
 """
 
 from __future__ import annotations
