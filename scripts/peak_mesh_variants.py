@@ -7,8 +7,9 @@ Grips the model (default set) on variants of the shipped meshes and reads each f
 as ``scripts/peak_measures.py`` does. A variant changes one of ``solver.mesh.Sizes``' fields
 (registered here under its own name in ``solver.mesh.RESOLUTIONS``), or refines round the
 fingers' phalanges: within ``PAD_REACH_MM`` of the named segments' axes the element size is at
-most ``pad`` mm (times the gmsh attempt's size factor), growing by ``PAD_GROWTH`` per mm beyond (a gmsh Distance and Threshold field,
-taken with the resolution's own size field by Min; the script wraps
+most ``pad`` mm (times the gmsh attempt's size factor), growing by ``PAD_GROWTH`` per mm
+beyond (a gmsh Distance and Threshold field, taken with the resolution's own size field by Min;
+the script wraps
 ``gmsh.model.mesh.field.setAsBackgroundMesh`` for it). Prints a Markdown table of the face and
 6 mm sensor peaks (docs/grip.md quotes it) and writes every reading as JSON. Each variant is a
 grip of 3 to 14 minutes on one core.
@@ -73,17 +74,18 @@ VARIANTS = {
 @contextmanager
 def _refined(variant: Variant) -> Iterator[None]:
     """While meshing, take the resolution's size field together with the variant's pad field."""
-    field = gmsh.model.mesh.field
-    plain = field.setAsBackgroundMesh
     if variant.pad is None:
         yield
         return
+    field = gmsh.model.mesh.field
+    plain = field.setAsBackgroundMesh
     meshing_args: list = []            # the attempt's layout and size factor
 
     def with_pads(base_tag: int) -> None:
+        refined = [s for s in meshing_args[0].segments
+                   if s.name.endswith(variant.parts) and not s.name.startswith("thumb")]
         points = [gmsh.model.occ.addPoint(*(s.start + t * (s.end - s.start)))
-                  for s in meshing_args[0].segments if s.name.endswith(variant.parts) and not s.name.startswith("thumb")
-                  for t in np.linspace(0.0, 1.0, 25)]
+                  for s in refined for t in np.linspace(0.0, 1.0, 25)]
         gmsh.model.occ.synchronize()
         distance = field.add("Distance")
         field.setNumbers(distance, "PointsList", points)

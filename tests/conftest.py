@@ -16,8 +16,8 @@ session, so the work overlaps the rest of the suite; the fixture takes the outco
 ``background_result(request)``, which waits for it and re-raises what it raised. The ccx
 cross-check (about seven minutes, mostly ccx's SPOOLES on one core) and the grip's mesh study
 (the fine and the default mesh at 20 N, the default mesh at 40 N, the coarse mesh at Table 4's
-forces: about 12 minutes of one core on a fast host, split over two processes) run so, each in processes of their own through
-``in_subprocess``.
+forces: about 12 minutes of one core on a fast host, split over two processes) run so, each in
+processes of their own through ``in_subprocess``.
 
 Threads: the session runs three to five CPU-bound processes at once on a machine of a few
 cores (this one, the background work's, ccx, workers), so every BLAS, MKL and OpenMP pool is set

@@ -127,7 +127,8 @@ BACKGROUND_FIXTURE = "mesh_study"
 """The fixture that takes ``start_in_background``'s outcome (conftest)."""
 
 TABLE4_FORCES_N = (5.0, 10.0, 20.0, 40.0)
-MESH_STUDY = ((("fine", 20.0),), (("default", 20.0), ("default", 40.0)) + tuple(("coarse", f) for f in TABLE4_FORCES_N))
+MESH_STUDY = ((("fine", 20.0),),
+              (("default", 20.0), ("default", 40.0)) + tuple(("coarse", f) for f in TABLE4_FORCES_N))
 """The mesh study's grips (resolution, force): the fine and the default mesh at 20 N, Table 4's
 held-out force, the default mesh at 40 N (the grip whose first load step once failed) and the
 coarse mesh at Table 4's forces, in two shares of about equal cost (with one thread each, on a
@@ -252,9 +253,9 @@ def test_default_and_fine_meshes_agree_on_the_sensor_peaks(default_sweep, fine_2
                    reason="with havsim2026_pressure v3's strain-stiffening pads the index and little fingers' "
                    "point peaks at 20 N are 11.8 and 15.1 % lower on the fine mesh (default 221 / 187 / 130 / "
                    "108 kPa, fine 195 / 183 / 130 / 92: -11.8 / -2.2 / -0.8 / -15.1 %, 2026-12-20; v2: -7.5 / "
-                   "-2.4 / -6.4 / -11.0 %); with havsim2026 all four were within 7 %. The default mesh with its pads or "
-                   "whole fingers refined to the fine mesh's 2.4 mm gives the index finger 221 / 233 kPa, the fine mesh "
-                   "with its pads at 1.7 mm 226: over eight meshes the face peak scatters by 10 to 15 % either way "
+                   "-2.4 / -6.4 / -11.0 %); with havsim2026 all four were within 7 %. The default mesh "
+                   "with its pads or whole fingers refined to the fine mesh's 2.4 mm gives the index finger "
+                   "221 / 233 kPa, the fine mesh with its pads at 1.7 mm 226: over eight meshes the face peak scatters by 10 to 15 % either way "
                    "with no trend in the node count (docs/grip.md, scripts/peak_mesh_variants.py)")
 def test_default_and_fine_meshes_agree_on_the_face_peaks(default_sweep, fine_20n):
     """Issue 2's criterion on the point peak (``max_pressure_kpa``, the measure of Table 4):
